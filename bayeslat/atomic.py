@@ -13,7 +13,7 @@ import secrets
 from pathlib import Path
 from typing import Callable
 
-from .errors import DataError, OutputExistsError
+from bayeslat.errors import DataError, OutputExistsError
 
 
 def check_writable(path: str | Path, force: bool = False) -> Path:

@@ -60,8 +60,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .likelihood import FrequencyData, Likelihood
-from .model import _output_map
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.model.lateral import _output_map
 
 #: the case I problem of the log-likelihood and ESS figures
 CASE_I = {"aircraft": "navion-sweep30", "duration": 60.0, "band": (0.1, 10.5),
@@ -119,7 +119,7 @@ def _blas_threads() -> int | None:
         counts = [i["num_threads"] for i in threadpool_info() if i.get("user_api") == "blas"]
         return counts[0] if counts else None
     except ImportError:
-        from .grid import openblas_controls
+        from bayeslat.paper.executor import openblas_controls
 
         controls = openblas_controls()
         return int(controls[0][0]()) if controls else None
@@ -134,9 +134,9 @@ def case_one(n_frequencies: int | None = None):
     nuisance parameters. ``n_frequencies`` other than 100 widens or narrows the band
     (same spacing).
     """
-    from . import paper
-    from .mle import fit
-    from .model import LateralModel
+    from bayeslat.paper import experiments as paper
+    from bayeslat.inference.mle import fit
+    from bayeslat.model.lateral import LateralModel
 
     c = CASE_I
     band = c["band"]
@@ -368,9 +368,9 @@ def _data_folder() -> Path:
 
 
 def _twin_otter(quick: bool) -> dict:
-    from .flightdata import load_twin_otter
-    from .mle import equation_error_start, fit
-    from .model import LateralModel
+    from bayeslat.data.flightdata import load_twin_otter
+    from bayeslat.inference.mle import equation_error_start, fit
+    from bayeslat.model.lateral import LateralModel
 
     folder = _data_folder()
     mat, ref = folder / "totter_f1_017_data.mat", folder / "reference.json"
@@ -438,7 +438,7 @@ def ess_on_one_core(quick: bool = False) -> dict:
     second of the kept chain). The baseline repeats the measured run (same seed) on the
     numpy-solve likelihood.
     """
-    from . import bayes
+    from bayeslat.inference import posterior as bayes
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -483,7 +483,7 @@ def ess_on_one_core(quick: bool = False) -> dict:
 # ----------------------------------------------------------------------------- memory
 def _peak_memory(quick: bool) -> dict:
     """ru_maxrss of a child running ``bayeslat study paper --fast``, and of a bare import."""
-    imports = "import bayeslat.cli, bayeslat.bayes, bayeslat.mle, bayeslat.simulate"
+    imports = "import bayeslat.cli, bayeslat.inference.posterior, bayeslat.inference.mle, bayeslat.sim.simulate"
     base, _, _ = _child_rss([sys.executable, "-c", imports], timeout=600)
     out = {"peak_memory_mb": None, "peak_memory_import_mb": base}
     if quick:

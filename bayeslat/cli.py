@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import BayeslatError
+from bayeslat.errors import BayeslatError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -162,10 +162,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_simulate(args) -> int:
-    from .flightdata import write_flight_data
-    from .simulate import simulate_flight
+    from bayeslat.data.flightdata import write_flight_data
+    from bayeslat.sim.simulate import simulate_flight
 
-    from .atomic import check_writable
+    from bayeslat.atomic import check_writable
 
     check_writable(args.output, args.force)
     data = simulate_flight(args.aircraft, input=args.input_form, case=args.case,
@@ -179,9 +179,9 @@ def _cmd_simulate(args) -> int:
 
 def _load_for_estimation(args):
     """Flight data, model and frequency data for estimate/sample/diagnose."""
-    from .flightdata import aircraft_from_flight_data, read_flight_data
-    from .likelihood import FrequencyData
-    from .model import LateralModel
+    from bayeslat.data.flightdata import aircraft_from_flight_data, read_flight_data
+    from bayeslat.inference.likelihood import FrequencyData
+    from bayeslat.model.lateral import LateralModel
 
     data = read_flight_data(args.data)
     sidpac = args.data.suffix.lower() == ".mat"
@@ -205,7 +205,7 @@ def _load_for_estimation(args):
 
 
 def _cmd_estimate(args) -> int:
-    from .mle import fit_json
+    from bayeslat.inference.mle import fit_json
 
     likelihood, result = _fit_for_cli(args, coloured=args.coloured)
     _json_dump(fit_json(result, likelihood), args.output, args.force)
@@ -218,9 +218,9 @@ def _cmd_estimate(args) -> int:
 
 def _fit_for_cli(args, **fit_options):
     """Refuse to clobber, load the data, build the likelihood, fit: (likelihood, MLE)."""
-    from .atomic import check_writable
-    from .likelihood import Likelihood
-    from .mle import equation_error_start, fit
+    from bayeslat.atomic import check_writable
+    from bayeslat.inference.likelihood import Likelihood
+    from bayeslat.inference.mle import equation_error_start, fit
 
     check_writable(args.output, args.force)
     _, model, fdata, noise = _load_for_estimation(args)
@@ -234,7 +234,7 @@ def _print_warnings(warnings) -> None:
 
 
 def _cmd_sample(args) -> int:
-    from .bayes import Posterior, sample, save_netcdf, to_inference_data
+    from bayeslat.inference.posterior import Posterior, sample, save_netcdf, to_inference_data
 
     likelihood, mle = _fit_for_cli(args)
     if not mle.converged:
@@ -255,9 +255,9 @@ def _cmd_sample(args) -> int:
 
 
 def _cmd_diagnose(args) -> int:
-    from .atomic import check_writable
-    from .diagnose import diagnose
-    from .flightdata import read_flight_data
+    from bayeslat.atomic import check_writable
+    from bayeslat.loop.diagnose import diagnose
+    from bayeslat.data.flightdata import read_flight_data
 
     check_writable(args.output, args.force)
     if args.figure is not None:
@@ -270,8 +270,8 @@ def _cmd_diagnose(args) -> int:
     doc = result.to_json()
     _json_dump(doc, args.output, args.force)
     if args.figure is not None:
-        from .atomic import atomic_write
-        from .plots.diagnose import residual_spectra_figure
+        from bayeslat.atomic import atomic_write
+        from bayeslat.plots.diagnose import residual_spectra_figure
 
         fig = residual_spectra_figure(result)
         atomic_write(args.figure, lambda tmp: fig.savefig(tmp, dpi=110), force=args.force)
@@ -281,7 +281,7 @@ def _cmd_diagnose(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from .studies import run_study
+    from bayeslat.paper.runner import run_study
 
     for env, value in (("BAYESLAT_SCHEDULER", args.scheduler),
                        ("BAYESLAT_DASK_WORKERS", args.dask_workers),
@@ -295,7 +295,7 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_benchmarks
+    from bayeslat.bench import run_benchmarks
 
     print(json.dumps(run_benchmarks(quick=args.quick), indent=2))
     return 0
@@ -303,25 +303,25 @@ def _cmd_bench(args) -> int:
 
 def _cmd_list(args) -> int:
     if args.what == "aircraft":
-        from .aircraft import builtin_aircraft, load_aircraft
+        from bayeslat.aircraft import builtin_aircraft, load_aircraft
 
         for name in builtin_aircraft():
             print(f"{name:16s} {load_aircraft(name).description}")
     elif args.what == "inputs":
-        from .inputs import INPUT_FORMS
+        from bayeslat.sim.inputs import INPUT_FORMS
 
         for name, text in INPUT_FORMS.items():
             print(f"{name:10s} {text}")
     elif args.what == "effects":
         try:
-            from .effects import EFFECT_KINDS
+            from bayeslat.model.effects import EFFECT_KINDS
         except ImportError:
             EFFECT_KINDS = {}
         for name, text in EFFECT_KINDS.items():
             print(f"{name:28s} {text}")
     else:
         try:
-            from .studies import STUDIES
+            from bayeslat.paper.runner import STUDIES
         except ImportError:
             STUDIES = {}
         for name, text in STUDIES.items():
@@ -362,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _json_dump(obj, path: Path, force: bool) -> None:
-    from .atomic import atomic_write
+    from bayeslat.atomic import atomic_write
 
     def write(tmp):
         with open(tmp, "w", encoding="utf-8") as fh:

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bayeslat import paper
-from bayeslat.studies import write_folder
+from bayeslat.paper import experiments as paper
+from bayeslat.paper.runner import write_folder
 
 #: verdicts of an agreement statement
 VERDICTS = ("agrees", "partly agrees", "differs", "not compared")
@@ -145,7 +145,7 @@ class Study:
         doc = _plain(self.doc)
         (self.out / "result.json").write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n",
                                               encoding="utf-8")
-        from bayeslat.studies import render_markdown
+        from bayeslat.paper.runner import render_markdown
 
         (self.out / "report.md").write_text(
             render_markdown([doc], {"fast": self.fast, "wall_time_s": doc["wall_time_s"]},
@@ -185,7 +185,7 @@ def main(run, file: str, argv=None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     from bayeslat.errors import BayeslatError
 
-    from bayeslat.studies import run_info, write_reports
+    from bayeslat.paper.runner import run_info, write_reports
 
     def writer(tmp):
         t0 = time.perf_counter()

@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 import _studykit as kit
-from bayeslat import paper, seed_tables
-from bayeslat.model import OUTPUT_NAMES
+from bayeslat.paper import experiments as paper
+from bayeslat.paper import published as seed_tables
+from bayeslat.model.lateral import OUTPUT_NAMES
 from bayeslat.plots.responses import plot_time_responses
 
 NOISE = 0.05

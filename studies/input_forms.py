@@ -9,8 +9,9 @@ should overlap (the model is right), cases II/III should move.
 from __future__ import annotations
 
 import _studykit as kit
-from bayeslat import paper, seed_tables
-from bayeslat.bayes import overlaps
+from bayeslat.paper import experiments as paper
+from bayeslat.paper import published as seed_tables
+from bayeslat.inference.posterior import overlaps
 from bayeslat.plots.posterior import input_form_overlay
 
 FORMS = ("paper", "3211")

@@ -1,5 +1,5 @@
 """Closing the loop on simulated data: an effect the model does not declare is traced from
-the residuals, added, refitted, and the error before/after reported (bayeslat.diagnose).
+the residuals, added, refitted, and the error before/after reported (bayeslat.loop.diagnose).
 
 Two undeclared effects, each on an estimation maneuver (input 'paper') validated on a
 second one (input '3211'), 5 % noise:
@@ -16,8 +16,8 @@ from dataclasses import replace
 import numpy as np
 
 import _studykit as kit
-from bayeslat.model import OUTPUT_NAMES
-from bayeslat.simulate import add_noise, simulate_flight
+from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.sim.simulate import add_noise, simulate_flight
 
 DELAY_S = 0.06
 DELAYED = "p"
@@ -38,10 +38,10 @@ def run(out_dir, fast: bool = False) -> dict:
     st = kit.Study("loop", "The diagnosis loop on simulated data with an undeclared effect",
                    out_dir, fast)
     try:
-        from bayeslat.diagnose import diagnose
+        from bayeslat.loop.diagnose import diagnose
         from bayeslat.plots.diagnose import residual_spectra_figure
     except ImportError as exc:
-        return st.not_available(f"bayeslat.diagnose is not available yet ({exc})")
+        return st.not_available(f"bayeslat.loop.diagnose is not available yet ({exc})")
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, duration_s=s.duration, band_rad_s=s.band, noise="5 %",
                estimation_input="paper", validation_input="3211", base_model="III")

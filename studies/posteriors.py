@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 import _studykit as kit
-from bayeslat import paper
-from bayeslat.bayes import compare_models, crosscheck, posterior_shifts, to_inference_data
-from bayeslat.equivalent import aileron_offsets
+from bayeslat.paper import experiments as paper
+from bayeslat.inference.posterior import compare_models, crosscheck, posterior_shifts, to_inference_data
+from bayeslat.model.equivalent import aileron_offsets
 from bayeslat.plots.posterior import corner_plot, posterior_shift_figure, trace_figure
 
 NAMED = ("Clr", "Cnr", "Cnp", "Cnda", "Cyda")       # the derivatives the seed names
@@ -66,7 +66,7 @@ def run(out_dir, fast: bool = False) -> dict:
              formats={"tau max (steps)": ".1f", "N/tau min": ".1f", "ESS min": ".0f",
                       "acceptance": ".3f", "time (s)": ".1f"},
              note="converged: N/tau >= 50, bulk ESS >= 400, burn-in >= 2 tau, acceptance "
-                  "sane (bayeslat.bayes). Shorter chains are reported as such, not hidden.",
+                  "sane (bayeslat.inference.posterior). Shorter chains are reported as such, not hidden.",
              text_columns=("case",))
 
     # ----- shifts

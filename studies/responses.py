@@ -13,8 +13,8 @@ from dataclasses import replace
 import numpy as np
 
 import _studykit as kit
-from bayeslat import paper
-from bayeslat.indicial import unsteady_forms
+from bayeslat.paper import experiments as paper
+from bayeslat.aero.indicial import unsteady_forms
 from bayeslat.plots.responses import plot_yaw_rate_responses
 
 B, L, Q = paper.FIG6_LABELS

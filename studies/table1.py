@@ -10,8 +10,9 @@ term drives each case II/III bias on our reconstruction.
 from __future__ import annotations
 
 import _studykit as kit
-from bayeslat import paper, seed_tables
-from bayeslat.equivalent import aileron_offsets
+from bayeslat.paper import experiments as paper
+from bayeslat.paper import published as seed_tables
+from bayeslat.model.equivalent import aileron_offsets
 
 NAMES = tuple(seed_tables.TABLE1_TRUE)
 VARIANTS = {"Eq. 1 only": "sidewash lag from beta (Eq. 1) only",
@@ -55,7 +56,7 @@ def run(out_dir, fast: bool = False) -> dict:
                                          "ours III 0%", "ours III 5%")},
              note="Seed case I: every true value with zero bounds (0 % noise); the seed does "
                   "not state the noise level of its case II/III columns. Seed signs as "
-                  "reconstructed in bayeslat.seed_tables.", text_columns=("parameter",))
+                  "reconstructed in bayeslat.paper.published.", text_columns=("parameter",))
 
     rows, within = [], []
     for n in NAMES:

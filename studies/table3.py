@@ -12,7 +12,8 @@ import math
 import numpy as np
 
 import _studykit as kit
-from bayeslat import paper, seed_tables
+from bayeslat.paper import experiments as paper
+from bayeslat.paper import published as seed_tables
 
 FORMS = ("paper", "3211")
 NOISE = 0.05

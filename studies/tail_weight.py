@@ -20,10 +20,10 @@ import math
 from dataclasses import replace
 
 import _studykit as kit
-from bayeslat import paper
+from bayeslat.paper import experiments as paper
 from bayeslat.aircraft import load_aircraft
-from bayeslat.equivalent import AILERON_DERIVATIVES, aileron_offsets
-from bayeslat.indicial import aileron_vortex_offsets
+from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets
+from bayeslat.aero.indicial import aileron_vortex_offsets
 
 FACTORS = (1.0, 1.5, 2.0, 3.0, 4.0)
 ESTIMATED = (1.0, 2.0)            # the airplanes whose estimates are computed

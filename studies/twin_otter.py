@@ -7,7 +7,7 @@ reference.json, and predict f1_014 with those estimates. bayeslat's aileron sign
 SIDPAC's negated (load_twin_otter negates the aileron channel), so our Clda, Cnda are
 compared with minus the published values. SIDPAC's bounds omit the factor 2 of the
 complex-Gaussian Fisher information: they are sqrt(2) times ours (docs/decisions.md).
-Then the diagnosis loop before/after, when bayeslat.diagnose is there.
+Then the diagnosis loop before/after, when bayeslat.loop.diagnose is there.
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 
 import _studykit as kit
-from bayeslat.flightdata import load_twin_otter
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import equation_error_start, fit
-from bayeslat.model import OUTPUT_NAMES, LateralModel
+from bayeslat.data.flightdata import load_twin_otter
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import equation_error_start, fit
+from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
 from bayeslat.plots.responses import plot_time_responses
-from bayeslat.simulate import simulate
+from bayeslat.sim.simulate import simulate
 
 SIGN = {"Clda": -1.0, "Cnda": -1.0}          # bayeslat = -SIDPAC for the aileron terms
 BAND = (2 * math.pi * 0.1, 2 * math.pi * 1.5 + 1e-9)
@@ -141,7 +141,7 @@ def _time_domain(data, aircraft, values: dict):
 
 def _loop(st: kit.Study, folder: Path) -> None:
     try:
-        from bayeslat.diagnose import twin_otter_loop
+        from bayeslat.loop.diagnose import twin_otter_loop
         from bayeslat.plots.diagnose import residual_spectra_figure
     except ImportError as exc:
         st.text(f"The diagnosis loop on the Twin Otter: not available ({exc}).")
@@ -167,8 +167,8 @@ def _loop(st: kit.Study, folder: Path) -> None:
     st.figure("loop_residuals", residual_spectra_figure(loop),
               "Residual spectra of f1_017 before and after the loop (dashed: noise level; "
               "shaded: structure left unexplained).", dpi=70)
-    from bayeslat.diagnose import time_histories
-    from bayeslat.flightdata import load_twin_otter
+    from bayeslat.loop.diagnose import time_histories
+    from bayeslat.data.flightdata import load_twin_otter
     from bayeslat.plots.diagnose import time_history_figure
 
     for maneuver, role in (("017", "analysed"), ("014", "validation")):

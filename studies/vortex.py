@@ -1,7 +1,7 @@
 """Seed Figs. 1-4: the vortex systems, exact vs fitted indicial responses, fit quality.
 
-The exact responses come from Biot-Savart on the seed's vortex systems (bayeslat.vortex,
-bayeslat.indicial); the forms of seed Eqs. 1-3 are fitted to them. The seed's own curves
+The exact responses come from Biot-Savart on the seed's vortex systems (bayeslat.aero.vortex,
+bayeslat.aero.indicial); the forms of seed Eqs. 1-3 are fitted to them. The seed's own curves
 are lost in its OCR copy, so its claim is compared in words: "except for the region very
 near to the origin, the matching is reasonably good".
 """
@@ -13,8 +13,8 @@ import math
 import numpy as np
 
 import _studykit as kit
-from bayeslat.indicial import fit_indicial, unsteady_forms
-from bayeslat.model import INPUT_NAMES, OUTPUT_NAMES, LateralModel
+from bayeslat.aero.indicial import fit_indicial, unsteady_forms
+from bayeslat.model.lateral import INPUT_NAMES, OUTPUT_NAMES, LateralModel
 from bayeslat.plots.vortex import plot_indicial_fit, plot_vortex_system
 
 AIRPLANES = ("navion", "navion-sweep30")

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from bayeslat import bayes
+from bayeslat.inference import posterior as bayes
 from bayeslat.errors import ModelError, OutputExistsError
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import fit
-from bayeslat.model import LateralModel
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import fit
+from bayeslat.model.lateral import LateralModel
 from bayeslat.plots import posterior as posterior_plots
 
 T = 30.0

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from bayeslat import paper
-from bayeslat.bayes import compare_models, crosscheck, overlaps, posterior_shifts, to_inference_data
-from bayeslat.equivalent import aileron_offsets
+from bayeslat.paper import experiments as paper
+from bayeslat.inference.posterior import compare_models, crosscheck, overlaps, posterior_shifts, to_inference_data
+from bayeslat.model.equivalent import aileron_offsets
 
 SETTINGS = paper.StudySettings(duration=60.0)
 NAMED = ("Clr", "Cnr", "Cnp", "Cnda", "Cyda")

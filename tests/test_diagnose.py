@@ -17,18 +17,18 @@ import numpy as np
 import pytest
 
 from bayeslat.aircraft import load_aircraft
-from bayeslat.diagnose import (LoopResult, _ScaledIndicial, band_scan,
+from bayeslat.loop.diagnose import (LoopResult, _ScaledIndicial, band_scan,
                                band_limited_time_series, coherence_scan, diagnose,
                                simulate_model, time_histories, twin_otter_loop, whiteness_test)
-from bayeslat.effects import compose, make_effect, make_likelihood
-from bayeslat.flightdata import FlightData
-from bayeslat.forms import steady_value
-from bayeslat.fourier import fourier_transform
-from bayeslat.indicial import unsteady_forms
-from bayeslat.inputs import make_input
-from bayeslat.likelihood import FrequencyData
-from bayeslat.model import INPUT_NAMES, OUTPUT_NAMES, LateralModel
-from bayeslat.simulate import add_noise, foh_discretise, simulate, simulate_flight, state_space
+from bayeslat.model.effects import compose, make_effect, make_likelihood
+from bayeslat.data.flightdata import FlightData
+from bayeslat.aero.forms import steady_value
+from bayeslat.data.fourier import fourier_transform
+from bayeslat.aero.indicial import unsteady_forms
+from bayeslat.sim.inputs import make_input
+from bayeslat.inference.likelihood import FrequencyData
+from bayeslat.model.lateral import INPUT_NAMES, OUTPUT_NAMES, LateralModel
+from bayeslat.sim.simulate import add_noise, foh_discretise, simulate, simulate_flight, state_space
 
 AC = "navion-sweep30"
 T, DT, NOISE = 30.0, 0.02, 0.05

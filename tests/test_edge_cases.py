@@ -28,14 +28,14 @@ import warnings
 import numpy as np
 import pytest
 
-from bayeslat import bayes
+from bayeslat.inference import posterior as bayes
 from bayeslat.errors import DataError
-from bayeslat.flightdata import FlightData, validate
-from bayeslat.fourier import natural_grid, uniform_grid
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import equation_error_start, fit
-from bayeslat.model import OUTPUT_NAMES, LateralModel
-from bayeslat.transforms import unsteady_terms
+from bayeslat.data.flightdata import FlightData, validate
+from bayeslat.data.fourier import natural_grid, uniform_grid
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import equation_error_start, fit
+from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
+from bayeslat.aero.transforms import unsteady_terms
 
 T = 30.0
 OMEGA = 2 * math.pi * np.arange(1, 61) / T

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
-from bayeslat.effects import (EFFECT_KINDS, NOT_IN_CATALOGUE, EffectLikelihood,
+from bayeslat.model.effects import (EFFECT_KINDS, NOT_IN_CATALOGUE, EffectLikelihood,
                               candidate_effects, compose, make_effect, make_likelihood,
                               short_name, visibility)
 from bayeslat.errors import ModelError
-from bayeslat.fourier import fourier_transform
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.model import LateralModel
-from bayeslat.simulate import simulate_flight, state_space
+from bayeslat.data.fourier import fourier_transform
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.model.lateral import LateralModel
+from bayeslat.sim.simulate import simulate_flight, state_space
 
 AC = "navion-sweep30"
 ALL = ["derivative:Cyr", "sidewash_lag", "aileron_vortex", "fin_buildup", "vane_position:beta",

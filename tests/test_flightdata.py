@@ -11,7 +11,7 @@ import pytest
 import scipy.io
 
 from bayeslat.errors import DataError, OutputExistsError
-from bayeslat.flightdata import (
+from bayeslat.data.flightdata import (
     FlightData,
     aircraft_from_flight_data,
     load_twin_otter,

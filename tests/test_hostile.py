@@ -36,10 +36,10 @@ from hypothesis import strategies as st
 from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
 from bayeslat.cli import main
 from bayeslat.errors import AircraftError, BayeslatError, DataError
-from bayeslat.flightdata import (REQUIRED_COLUMNS, UNITS, aircraft_from_flight_data,
+from bayeslat.data.flightdata import (REQUIRED_COLUMNS, UNITS, aircraft_from_flight_data,
                                  load_twin_otter, read_csv, read_flight_data,
                                  write_csv, write_netcdf)
-from bayeslat.simulate import simulate_flight
+from bayeslat.sim.simulate import simulate_flight
 
 TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) \
     / "twin-otter" / "totter_f1_017_data.mat"

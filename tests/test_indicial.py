@@ -11,14 +11,14 @@ import pytest
 
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import ModelError
-from bayeslat.forms import (
+from bayeslat.aero.forms import (
     DownwashAileronForm,
     SampledIndicial,
     SidewashAileronForm,
     SidewashBetaForm,
     steady_value,
 )
-from bayeslat.indicial import (
+from bayeslat.aero.indicial import (
     aileron_sidewash_offset,
     aileron_vortex_offsets,
     calibrate_aileron_effectiveness,
@@ -29,7 +29,7 @@ from bayeslat.indicial import (
     steady_values,
     unsteady_forms,
 )
-from bayeslat.vortex import VortexGeometry
+from bayeslat.aero.vortex import VortexGeometry
 
 NAMES = ["navion", "navion-sweep30"]
 RESPONSES = ["sigma_beta", "sigma_aileron", "eps_aileron"]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bayeslat.errors import BayeslatError, ModelError
-from bayeslat.inputs import INPUT_FORMS, make_input, multisine_harmonics, relative_peak_factor
+from bayeslat.sim.inputs import INPUT_FORMS, make_input, multisine_harmonics, relative_peak_factor
 
 DT = 0.02
 T = DT * np.arange(1501)  # 30 s

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import fit
-from bayeslat.model import LateralModel
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import fit
+from bayeslat.model.lateral import LateralModel
 
 
 def _spectral_data(model, boundary_dx, noise=0.0, seed=0, natural=True):

@@ -5,7 +5,7 @@ import pytest
 
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import ModelError
-from bayeslat.model import LateralModel
+from bayeslat.model.lateral import LateralModel
 
 
 def _modes(model):

@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from bayeslat import paper
+from bayeslat.paper import experiments as paper
 from bayeslat.aircraft import load_aircraft
-from bayeslat.equivalent import AILERON_DERIVATIVES, aileron_offsets
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import equation_error_start, fit
-from bayeslat.model import LateralModel
-from bayeslat.simulate import add_noise, simulate_flight
+from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import equation_error_start, fit
+from bayeslat.model.lateral import LateralModel
+from bayeslat.sim.simulate import add_noise, simulate_flight
 
 SETTINGS = paper.StudySettings()
 
@@ -120,7 +120,7 @@ def test_rudder_held_at_zero_warns_and_names_the_rudder_derivatives():
     data = simulate_flight(ac, input="doublet", case="III", duration=30.0)
     u = data.inputs.copy()
     u[:, 0] = 0.0
-    from bayeslat.simulate import simulate
+    from bayeslat.sim.simulate import simulate
     z = add_noise(simulate(ac, data.t, u, case="III"), 0.02, 5)
     from dataclasses import replace
     data = replace(data, inputs=u, outputs=z)

@@ -9,11 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from bayeslat import bench, grid
+from bayeslat import bench
+from bayeslat.paper import executor as grid
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import BayeslatError
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.model import BatchLU, LateralModel, Parameter, Piece, batch_solve
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.model.lateral import BatchLU, LateralModel, Parameter, Piece, batch_solve
 
 
 # ----------------------------------------------------------------------------- 4x4 solve
@@ -247,7 +248,7 @@ def test_likelihood_matches_dense_reference_and_sensitivities(with_piece, bounda
 
 
 def test_batched_residuals_in_blocks_equal_single_evaluations(monkeypatch):
-    import bayeslat.likelihood as likelihood_module
+    import bayeslat.inference.likelihood as likelihood_module
 
     model = LateralModel("navion-sweep30", "I")
     rng = np.random.default_rng(5)

@@ -25,11 +25,11 @@ import pytest
 import xarray as xr
 
 import bayeslat
-from bayeslat import bayes
+from bayeslat.inference import posterior as bayes
 from bayeslat.errors import DataError, ModelError, OutputExistsError
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import fit
-from bayeslat.model import LateralModel
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import fit
+from bayeslat.model.lateral import LateralModel
 
 STEPS, WALKERS, INTERRUPT_AT = 600, 40, 200
 

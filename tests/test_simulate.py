@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from bayeslat import forms as F
+from bayeslat.aero import forms as F
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import ModelError
-from bayeslat.flightdata import FlightData
-from bayeslat.inputs import make_input
-from bayeslat.simulate import add_noise, simulate, simulate_flight, state_space
+from bayeslat.data.flightdata import FlightData
+from bayeslat.sim.inputs import make_input
+from bayeslat.sim.simulate import add_noise, simulate, simulate_flight, state_space
 
 SWEEP = load_aircraft("navion-sweep30")
 NAVION = load_aircraft("navion")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from bayeslat import studies
+from bayeslat.paper import runner as studies
 from bayeslat.cli import main
 from bayeslat.errors import BayeslatError, OutputExistsError
 

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from bayeslat.aircraft import load_aircraft
-from bayeslat.fourier import fourier_transform
-from bayeslat.inputs import make_input
-from bayeslat.model import LateralModel
-from bayeslat.simulate import simulate
+from bayeslat.data.fourier import fourier_transform
+from bayeslat.sim.inputs import make_input
+from bayeslat.model.lateral import LateralModel
+from bayeslat.sim.simulate import simulate
 
 OMEGA = np.linspace(0.1, 10.0, 120)
 

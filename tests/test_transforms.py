@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import quad
 
 from bayeslat.errors import ModelError
-from bayeslat.forms import (
+from bayeslat.aero.forms import (
     DownwashAileronForm,
     FinBuildupForm,
     SampledIndicial,
@@ -19,7 +19,7 @@ from bayeslat.forms import (
     UnsteadyForms,
     steady_value,
 )
-from bayeslat.transforms import (
+from bayeslat.aero.transforms import (
     _exp_e1,
     exp_kernel,
     fin_buildup_factor,

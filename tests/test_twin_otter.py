@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayeslat.flightdata import load_twin_otter
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import equation_error_start, fit, prediction_error
-from bayeslat.model import LateralModel
+from bayeslat.data.flightdata import load_twin_otter
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import equation_error_start, fit, prediction_error
+from bayeslat.model.lateral import LateralModel
 
 DATA = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[1] / ".." / "shared" / "data")) / "twin-otter"
 pytestmark = pytest.mark.skipif(not (DATA / "reference.json").exists(),

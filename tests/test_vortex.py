@@ -10,7 +10,7 @@ from scipy.integrate import quad
 
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import ModelError
-from bayeslat.vortex import (
+from bayeslat.aero.vortex import (
     VortexGeometry,
     aileron_circulation,
     aileron_system,

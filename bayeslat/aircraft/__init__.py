@@ -15,7 +15,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
 
-from ..errors import AircraftError
+from bayeslat.errors import AircraftError
 
 #: Derivative names in the package's canonical order (spec section 1).
 DERIVATIVE_NAMES = (
@@ -78,13 +78,13 @@ _SCHEMA = {
     "wing": {"S": True, "b": True, "cbar": True, "c_root": False, "c_tip": False,
              "sweep_qc": False, "dihedral": False, "CL": False, "CL_alpha": False,
              "CL_delta_a": False, "alpha_delta": False,
-             # c.g. position for the vortex geometry (bayeslat.vortex, docs/vortex.md)
+             # c.g. position for the vortex geometry (bayeslat.aero.vortex, docs/vortex.md)
              "x_cg_mac": False, "z_cg": False},
     "htail": {"S_t": False, "b_t": False, "a_t": False, "l_t": False, "ybar_t": False,
               "h_H": False, "l_H": False},
     "vtail": {"S_v": False, "a_v": False, "z_v": False, "l_v": False, "c_v": False,
               "eta_v": False,
-              # fin side-force build-up, seed Eq. 4 (bayeslat.indicial)
+              # fin side-force build-up, seed Eq. 4 (bayeslat.aero.indicial)
               "buildup_y": False, "buildup_z": False},
     "fuselage": {"z_w": False, "d": False},
 }

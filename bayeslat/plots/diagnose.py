@@ -1,7 +1,7 @@
 """Figures of the diagnosis loop: residual spectra before and after, time histories.
 
-Plotting only: every number comes from :mod:`bayeslat.diagnose` (the residual analyses of
-a :class:`~bayeslat.diagnose.LoopResult`, or :func:`~bayeslat.diagnose.time_histories`).
+Plotting only: every number comes from :mod:`bayeslat.loop.diagnose` (the residual analyses of
+a :class:`~bayeslat.loop.diagnose.LoopResult`, or :func:`~bayeslat.loop.diagnose.time_histories`).
 Each function returns its :class:`matplotlib.figure.Figure` (built without pyplot) and
 accepts ``fig=`` to draw into.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..model import OUTPUT_NAMES
+from bayeslat.model.lateral import OUTPUT_NAMES
 
 _UNITS = {"beta": "rad s", "p": "rad", "r": "rad", "phi": "rad s", "ay": "g s"}
 _TIME_UNITS = {"beta": "rad", "p": "rad/s", "r": "rad/s", "phi": "rad", "ay": "g"}

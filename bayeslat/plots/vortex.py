@@ -1,6 +1,6 @@
 """Figures of the vortex systems (seed Fig. 1) and of the indicial fits (seed Figs. 2-4).
 
-Plotting only: the numbers come from :mod:`bayeslat.vortex` and :mod:`bayeslat.indicial`.
+Plotting only: the numbers come from :mod:`bayeslat.aero.vortex` and :mod:`bayeslat.aero.indicial`.
 Every function returns a :class:`matplotlib.figure.Figure` (built without pyplot, so
 nothing is ever shown) and accepts ``fig=`` to draw into an existing one.
 """
@@ -12,10 +12,10 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..aircraft import Aircraft, load_aircraft
-from ..errors import ModelError
-from ..indicial import fit_indicial
-from ..vortex import VortexGeometry, aileron_system, sideslip_system
+from bayeslat.aircraft import Aircraft, load_aircraft
+from bayeslat.errors import ModelError
+from bayeslat.aero.indicial import fit_indicial
+from bayeslat.aero.vortex import VortexGeometry, aileron_system, sideslip_system
 
 __all__ = ["plot_indicial_fit", "plot_vortex_system"]
 

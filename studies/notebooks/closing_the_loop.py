@@ -24,8 +24,8 @@ from io import BytesIO
 import numpy as np
 from IPython.display import Image, display
 
-from bayeslat.model import OUTPUT_NAMES
-from bayeslat.simulate import add_noise, simulate_flight
+from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.sim.simulate import add_noise, simulate_flight
 
 FAST = os.environ.get("BAYESLAT_FAST", "0") == "1"
 duration = 30.0 if FAST else 60.0
@@ -51,7 +51,7 @@ validation = lagged(simulate_flight("navion-sweep30", input="3211", case="III",
 
 # %%
 try:
-    from bayeslat.diagnose import diagnose
+    from bayeslat.loop.diagnose import diagnose
     from bayeslat.plots.diagnose import residual_spectra_figure
 except ImportError as exc:
     diagnose = None

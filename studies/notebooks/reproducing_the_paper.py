@@ -14,8 +14,8 @@
 # The seed paper simulates an airplane "similar to Navion" with a 30 deg swept wing whose
 # trailing vortices reach the tail with a lag, then estimates its derivatives with three
 # models: case I (all unsteady terms), case II (time lags omitted) and case III
-# (quasi-steady). This notebook runs the same experiments with `bayeslat.paper` and puts
-# every number beside the seed's (`bayeslat.seed_tables`). The full report with every
+# (quasi-steady). This notebook runs the same experiments with `bayeslat.paper.experiments` and puts
+# every number beside the seed's (`bayeslat.paper.published`). The full report with every
 # study is `bayeslat study paper`.
 #
 # Set `BAYESLAT_FAST=1` for a quick run on 30 s records (the numbers are then a smoke
@@ -27,8 +27,9 @@ from io import BytesIO
 
 from IPython.display import Image, display
 
-from bayeslat import paper, seed_tables
-from bayeslat.equivalent import AILERON_DERIVATIVES
+from bayeslat.paper import experiments as paper
+from bayeslat.paper import published as seed_tables
+from bayeslat.model.equivalent import AILERON_DERIVATIVES
 
 FAST = os.environ.get("BAYESLAT_FAST", "0") == "1"
 settings = paper.StudySettings(duration=30.0) if FAST else paper.StudySettings()

@@ -68,7 +68,7 @@ import warnings
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", FutureWarning)
     import arviz as az
-from bayeslat.bayes import load_netcdf
+from bayeslat.inference.posterior import load_netcdf
 
 idata = load_netcdf(work / "posterior.nc")
 az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
@@ -77,10 +77,10 @@ az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
 # ## The same in Python
 
 # %%
-from bayeslat.flightdata import read_flight_data
-from bayeslat.likelihood import FrequencyData, Likelihood
-from bayeslat.mle import equation_error_start, fit as mle_fit
-from bayeslat.model import LateralModel
+from bayeslat.data.flightdata import read_flight_data
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import equation_error_start, fit as mle_fit
+from bayeslat.model.lateral import LateralModel
 
 data = read_flight_data(work / "maneuver.csv")
 likelihood = Likelihood(LateralModel(data.metadata["aircraft"], "III"),

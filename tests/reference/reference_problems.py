@@ -17,11 +17,11 @@ TWIN_OTTER = DATA / "twin-otter" / "totter_f1_017_data.mat"
 
 
 def problems():
-    from bayeslat.flightdata import load_twin_otter
-    from bayeslat.likelihood import FrequencyData, Likelihood
-    from bayeslat.mle import equation_error_start, fit
-    from bayeslat.model import LateralModel
-    from bayeslat.paper import StudySettings, simulate_truth
+    from bayeslat.data.flightdata import load_twin_otter
+    from bayeslat.inference.likelihood import FrequencyData, Likelihood
+    from bayeslat.inference.mle import equation_error_start, fit
+    from bayeslat.model.lateral import LateralModel
+    from bayeslat.paper.experiments import StudySettings, simulate_truth
 
     out = {}
     if TWIN_OTTER.exists():

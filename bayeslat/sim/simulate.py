@@ -3,7 +3,7 @@
 This is the package's second, independent implementation of the lateral model: it
 builds its state equations from the aircraft data and integrates them in time, with the
 unsteady terms as Duhamel convolutions of the indicial functions (seed Eqs. 5-9). It
-does not use the frequency-domain model (``bayeslat.model``), which is tested against it.
+does not use the frequency-domain model (``bayeslat.model.lateral``), which is tested against it.
 
 Equations (SI; x = [beta, p, r, phi], u = [dr, da], w = [dCY, dCl, dCn] increments)::
 
@@ -64,10 +64,10 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import fftconvolve
 
-from .errors import DataError, ModelError, NumericalError
-from .flightdata import FlightData
-from .forms import UnsteadyForms, steady_value
-from .inputs import make_input
+from bayeslat.errors import DataError, ModelError, NumericalError
+from bayeslat.data.flightdata import FlightData
+from bayeslat.aero.forms import UnsteadyForms, steady_value
+from bayeslat.sim.inputs import make_input
 
 CASES = ("I", "II", "III")
 AY_FORMS = ("side_force", "kinematic")
@@ -230,7 +230,7 @@ def _normalise_case(case) -> str:
 
 
 def _default_forms(aircraft) -> UnsteadyForms:
-    from .indicial import unsteady_forms  # lazy: the simulator imports without it
+    from bayeslat.aero.indicial import unsteady_forms  # lazy: the simulator imports without it
 
     return unsteady_forms(aircraft, kind="fitted")
 
@@ -252,7 +252,7 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
         Unsteady model: I full Duhamel terms, II steady vortex terms only, III none.
     forms : UnsteadyForms, optional
         Indicial functions for cases I and II (and the fin build-up); by default
-        ``bayeslat.indicial.unsteady_forms(aircraft, kind="fitted")``. The simulator only
+        ``bayeslat.aero.indicial.unsteady_forms(aircraft, kind="fitted")``. The simulator only
         calls them (and reads their steady values).
     ay : {"side_force", "kinematic"}
         a_y output: q S CY/(m g), or (U/g)(beta' - sin(alpha0) p + cos(alpha0) r) - cos(theta0) phi.
@@ -272,7 +272,7 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     numpy.ndarray
         Outputs ``(n, 5)`` = [beta, p, r, phi, ay] in rad, rad/s, rad/s, rad, g.
     """
-    from .aircraft import load_aircraft
+    from bayeslat.aircraft import load_aircraft
 
     aircraft = load_aircraft(aircraft)
     case = _normalise_case(case)
@@ -426,7 +426,7 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
     aircraft : Aircraft or str
         The airplane (or a built-in name / TOML path).
     input : str
-        Input form (``bayeslat.inputs.INPUT_FORMS``).
+        Input form (``bayeslat.sim.inputs.INPUT_FORMS``).
     case : {"I", "II", "III"}
         Unsteady model of the simulated "truth".
     noise : float
@@ -436,7 +436,7 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
     duration, dt : float
         Record length and sample interval, s (samples at 0, dt, ..., duration).
     forms : UnsteadyForms, optional
-        Indicial functions (default: the fitted forms of ``bayeslat.indicial``).
+        Indicial functions (default: the fitted forms of ``bayeslat.aero.indicial``).
     ay : {"side_force", "kinematic"}
         a_y output form.
     fin_buildup : bool
@@ -450,7 +450,7 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
         Outputs, inputs and metadata (aircraft, case, input, noise, seed, dt, duration,
         ay_form, fin_buildup, U and the input parameters as ``input_<name>``).
     """
-    from .aircraft import load_aircraft
+    from bayeslat.aircraft import load_aircraft
 
     aircraft = load_aircraft(aircraft)
     case = _normalise_case(case)
@@ -471,5 +471,5 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
     metadata.update({f"input_{k}": (v if np.isscalar(v) else str(tuple(v))) for k, v in input_kw.items()})
     return FlightData(
         t=t, outputs=z, inputs=u, metadata=metadata,
-        source=f"simulated by bayeslat.simulate ({aircraft.name}, case {case}, input {input}, noise {noise})",
+        source=f"simulated by bayeslat.sim.simulate ({aircraft.name}, case {case}, input {input}, noise {noise})",
     )

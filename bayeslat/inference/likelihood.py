@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DataError, ModelError
-from .flightdata import FlightData
-from .fourier import endpoint_detrend, fourier_transform, natural_grid, uniform_grid
-from .model import (OUTPUT_NAMES, STATE_NAMES, BatchLU, LateralModel, _dot, _output_map,
+from bayeslat.errors import DataError, ModelError
+from bayeslat.data.flightdata import FlightData
+from bayeslat.data.fourier import endpoint_detrend, fourier_transform, natural_grid, uniform_grid
+from bayeslat.model.lateral import (OUTPUT_NAMES, STATE_NAMES, BatchLU, LateralModel, _dot, _output_map,
                     _output_spectra)
 
 NOISE_FORMS = ("diagonal", "full", "sidpac")

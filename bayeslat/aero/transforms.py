@@ -2,12 +2,12 @@
 
 The Duhamel integrals of the seed (Eqs. 5-9) turn into products with s L{f}(s), f an
 indicial function (spec section 3.3). This module evaluates s L{f}(j omega) in closed
-form for the fitted forms of :mod:`bayeslat.forms` and exactly (for the piecewise-linear
-interpolant) for a :class:`~bayeslat.forms.SampledIndicial`, batched over an ``omega``
+form for the fitted forms of :mod:`bayeslat.aero.forms` and exactly (for the piecewise-linear
+interpolant) for a :class:`~bayeslat.aero.forms.SampledIndicial`, batched over an ``omega``
 array of any shape.
 
 Units. The forms store their constants dimensionless in the travel tau = 2 u t / c_r
-(:mod:`bayeslat.forms`); their ``time_constants`` convert them to seconds (``a``, ``f``
+(:mod:`bayeslat.aero.forms`); their ``time_constants`` convert them to seconds (``a``, ``f``
 in 1/s^2; ``b``, ``d``, ``t_star``, ``h`` (Eq. 3), ``ell`` in s; ``g`` in s^2; ``h``
 (Eq. 2), ``n`` and ``FinBuildupForm.rate`` in 1/s). The kernels work in seconds with
 ``omega`` in rad/s, so every argument they form (omega t_b, omega d, b / sqrt(a), ...)
@@ -53,7 +53,7 @@ import numpy as np
 from scipy.special import exp1, sici, wofz
 
 from bayeslat.errors import ModelError
-from bayeslat.forms import (
+from bayeslat.aero.forms import (
     DownwashAileronForm,
     FinBuildupForm,
     SampledIndicial,
@@ -403,7 +403,7 @@ def s_laplace_transient(indicial, omega) -> np.ndarray:
 
     Parameters
     ----------
-    indicial : form of bayeslat.forms or SampledIndicial
+    indicial : form of bayeslat.aero.forms or SampledIndicial
         The indicial function: SidewashBetaForm, SidewashAileronForm,
         DownwashAileronForm, FinBuildupForm or SampledIndicial.
     omega : array_like
@@ -428,24 +428,24 @@ def s_laplace_transient(indicial, omega) -> np.ndarray:
         return (f0 - float(indicial.ss)) + rest
     raise ModelError(
         f"s_laplace: no transform for an indicial function of type {type(indicial).__name__}; "
-        "expected a form of bayeslat.forms or a SampledIndicial"
+        "expected a form of bayeslat.aero.forms or a SampledIndicial"
     )
 
 
 def s_laplace(indicial, omega) -> np.ndarray:
-    """s L{f}(s) at s = j omega for an indicial function f of bayeslat.forms.
+    """s L{f}(s) at s = j omega for an indicial function f of bayeslat.aero.forms.
 
     Closed form for the fitted forms (from the kernels of this module): Eq. 1
     ss [1 - D s Gauss] - g s Lor; Eq. 2 ss [1 - I s Gauss(f, h)]; Eq. 3
     ss alpha_delta [1 - ell s R - M s/(s + n)], R the regularised pole kernel for
     h_pass > 0 and the principal value for h_pass = 0; Eq. 4 -a_v [1 - y s/(s + rate)].
-    For a :class:`~bayeslat.forms.SampledIndicial`, exact for its piecewise-linear
+    For a :class:`~bayeslat.aero.forms.SampledIndicial`, exact for its piecewise-linear
     interpolant (and the step to ``ss`` after the last sample, if any). Tends to the
     steady value as omega -> 0 (the final-value theorem) and to f(0+) as omega -> inf.
 
     Parameters
     ----------
-    indicial : form of bayeslat.forms or SampledIndicial
+    indicial : form of bayeslat.aero.forms or SampledIndicial
         The indicial function: SidewashBetaForm, SidewashAileronForm,
         DownwashAileronForm, FinBuildupForm or SampledIndicial.
     omega : array_like

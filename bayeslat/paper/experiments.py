@@ -3,7 +3,7 @@
 Simulated "truth" is always case I (all unsteady terms, time-domain Duhamel simulation);
 the estimation models are cases I, II and III (spec section 4). The studies in
 ``studies/`` call these functions and print the tables beside the seed's numbers
-(``bayeslat.seed_tables``).
+(``bayeslat.paper.published``).
 
 Record length. The unsteady memory (the Lorentzian tail of Eq. 1 decays like 1/t^2) is
 not a finite state, so the boundary term of a record that ends away from trim cannot
@@ -18,13 +18,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .aircraft import load_aircraft
-from .equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
-from .flightdata import FlightData
-from .likelihood import FrequencyData, Likelihood
-from .mle import FitResult, equation_error_start, fit
-from .model import LateralModel
-from .simulate import add_noise, simulate_flight
+from bayeslat.aircraft import load_aircraft
+from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
+from bayeslat.data.flightdata import FlightData
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import FitResult, equation_error_start, fit
+from bayeslat.model.lateral import LateralModel
+from bayeslat.sim.simulate import add_noise, simulate_flight
 
 CASES = ("I", "II", "III")
 
@@ -126,11 +126,11 @@ def table3(settings: StudySettings = StudySettings(), forms=("paper", "3211"),
 
     Each form's estimate is the mean over the given noise seeds, so that the change
     measures the systematic dependence on the input rather than one noise draw. The
-    grid (forms x seeds x cases) runs through :func:`bayeslat.grid.run_grid`:
+    grid (forms x seeds x cases) runs through :func:`bayeslat.paper.executor.run_grid`:
     ``executor`` takes its ``scheduler``/``dask_workers``/``processes`` (default: the
-    environment's, see :func:`bayeslat.grid.executor_options`, else a local pool).
+    environment's, see :func:`bayeslat.paper.executor.executor_options`, else a local pool).
     """
-    from .grid import estimate, estimate_tasks, executor_options, run_grid
+    from bayeslat.paper.executor import estimate, estimate_tasks, executor_options, run_grid
 
     common = dict(noise=noise, aircraft=settings.aircraft, duration=settings.duration,
                   dt=settings.dt, band=tuple(settings.band), noise_form=settings.noise_form)
@@ -160,8 +160,8 @@ def bias_decomposition(settings: StudySettings = StudySettings(), case: str = "I
     fitted with ``case``; the other lags are replaced by their steady values. Returns
     {variant: {derivative: estimate}} plus "truth".
     """
-    from .forms import SampledIndicial, UnsteadyForms, steady_value
-    from .indicial import unsteady_forms
+    from bayeslat.aero.forms import SampledIndicial, UnsteadyForms, steady_value
+    from bayeslat.aero.indicial import unsteady_forms
 
     ac = load_aircraft(settings.aircraft)
     full = unsteady_forms(ac)
@@ -206,7 +206,7 @@ def findings(fits: list[CaseFit], settings: StudySettings = StudySettings(),
     worst = max(abs(r) for n, r in rel["I"].items() if tv[n])
     out.append({"finding": "case I unbiased", "holds": worst < 1e-3,
                 "detail": f"largest relative error of case I at noise {noise:g}: {worst:.2e}"})
-    from .seed_tables import TABLE1_CASE2, TABLE1_CASE3
+    from bayeslat.paper.published import TABLE1_CASE2, TABLE1_CASE3
 
     seed_est = {"II": TABLE1_CASE2, "III": TABLE1_CASE3}
     for name in ("Clr", "Cnr", "Cnp"):
@@ -278,7 +278,7 @@ def fig7_responses(data: FlightData, fits: list[CaseFit], settings: StudySetting
     Each case's estimates are simulated in the time domain on the measured inputs with
     that case's own model structure. Returns {"t", "measured", case: outputs}.
     """
-    from .simulate import simulate
+    from bayeslat.sim.simulate import simulate
 
     ac = load_aircraft(settings.aircraft)
     out = {"t": data.t, "measured": data.outputs}
@@ -297,7 +297,7 @@ def posterior_cases(settings: StudySettings = StudySettings(), *, noise: float =
 
     Returns {case: (FitResult, PosteriorResult)} plus "data": the FrequencyData used.
     """
-    from .bayes import Posterior, sample
+    from bayeslat.inference.posterior import Posterior, sample
 
     data = simulate_truth(settings, noise=noise, seed=seed, input=input, clean=clean)
     fdata = FrequencyData.from_flight(data, settings.band)
@@ -316,7 +316,7 @@ def approximation_cost(settings: StudySettings = StudySettings()) -> dict[str, d
     indicial responses, estimated with case I built on the exact responses and on the
     fitted forms. Returns {"truth", "exact forms", "fitted forms"}: derivative -> value.
     """
-    from .indicial import unsteady_forms
+    from bayeslat.aero.indicial import unsteady_forms
 
     exact = unsteady_forms(settings.aircraft, kind="exact")
     data = simulate_flight(settings.aircraft, input=settings.input, case="I", forms=exact,

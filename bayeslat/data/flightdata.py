@@ -23,9 +23,9 @@ from typing import Mapping
 
 import numpy as np
 
-from .aircraft import FT, LBF, SLUG, Aircraft, parse_aircraft
-from .atomic import atomic_write
-from .errors import AircraftError, DataError
+from bayeslat.aircraft import FT, LBF, SLUG, Aircraft, parse_aircraft
+from bayeslat.atomic import atomic_write
+from bayeslat.errors import AircraftError, DataError
 
 OUTPUT_NAMES = ("beta", "p", "r", "phi", "ay")
 INPUT_NAMES = ("dr", "da")

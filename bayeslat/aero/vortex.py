@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .aircraft import Aircraft
-from .errors import AircraftError, ModelError
+from bayeslat.aircraft import Aircraft
+from bayeslat.errors import AircraftError, ModelError
 
 __all__ = [
     "CORE_MODELS",

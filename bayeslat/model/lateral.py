@@ -36,8 +36,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .aircraft import DERIVATIVE_NAMES, Aircraft, LateralConstants, load_aircraft
-from .errors import ModelError
+from bayeslat.aircraft import DERIVATIVE_NAMES, Aircraft, LateralConstants, load_aircraft
+from bayeslat.errors import ModelError
 
 STATE_NAMES = ("beta", "p", "r", "phi")
 INPUT_NAMES = ("dr", "da")
@@ -266,7 +266,7 @@ class UnsteadyAero(Piece):
 
     def terms(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """P1, P2, P3 on a frequency grid (evaluated once per grid, then cached)."""
-        from .transforms import unsteady_terms
+        from bayeslat.aero.transforms import unsteady_terms
 
         def compute():
             P = unsteady_terms(self.forms, self.a_v, self.a_t, np.asarray(omega, float),
@@ -309,8 +309,8 @@ class FinBuildup(Piece):
         self._cache = _BoundedCache()
 
     def _gains(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        from .forms import steady_value
-        from .transforms import fin_buildup_factor, unsteady_terms
+        from bayeslat.aero.forms import steady_value
+        from bayeslat.aero.transforms import fin_buildup_factor, unsteady_terms
 
         def compute():
             phi1 = fin_buildup_factor(self.forms.fin_buildup, omega) - 1
@@ -395,7 +395,7 @@ class LateralModel:
         I = all unsteady terms, II = time lags omitted, III = quasi-steady (spec 4).
     forms : UnsteadyForms, optional
         The indicial functions for cases I and II; by default the fitted Eq. 1-4 forms
-        of ``bayeslat.indicial.unsteady_forms(aircraft)``.
+        of ``bayeslat.aero.indicial.unsteady_forms(aircraft)``.
     ay : {"side_force", "kinematic"}
         Form of the lateral-acceleration output (identical predictions for this model;
         they differ once sensor-position effects or boundary terms are involved).
@@ -423,7 +423,7 @@ class LateralModel:
         if case in ("I", "II") or fin_buildup:
             self.aircraft.require("S_v", "a_v", "z_v", "l_v", "S_t", "ybar_t", "a_t")
             if forms is None:
-                from .indicial import unsteady_forms
+                from bayeslat.aero.indicial import unsteady_forms
 
                 forms = unsteady_forms(self.aircraft, kind="fitted")
         if case in ("I", "II"):

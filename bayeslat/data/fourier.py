@@ -19,7 +19,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .errors import DataError
+from bayeslat.errors import DataError
 
 METHODS = ("spline", "linear", "dft")
 

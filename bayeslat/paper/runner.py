@@ -33,7 +33,7 @@ import traceback
 from pathlib import Path
 from typing import Callable
 
-from .errors import BayeslatError, DataError, OutputExistsError
+from bayeslat.errors import BayeslatError, DataError, OutputExistsError
 
 #: name -> one-line description (``bayeslat list studies``)
 STUDIES: dict[str, str] = {
@@ -78,7 +78,7 @@ def studies_dir(root: str | Path | None = None) -> Path:
     BayeslatError
         If it is not there (e.g. a non-editable install, which ships the package only).
     """
-    folder = Path(root) if root is not None else Path(__file__).resolve().parents[1] / "studies"
+    folder = Path(root) if root is not None else Path(__file__).resolve().parents[2] / "studies"
     if not (folder / "_studykit.py").is_file():
         raise BayeslatError(
             f"{folder}: no studies folder (expected studies/_studykit.py next to the bayeslat "

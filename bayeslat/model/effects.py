@@ -1,6 +1,6 @@
 """The catalogue of candidate effects the diagnosis loop can add to a lateral model.
 
-Every effect is a composable :class:`~bayeslat.model.Piece` of the same frequency-domain
+Every effect is a composable :class:`~bayeslat.model.lateral.Piece` of the same frequency-domain
 model, with its own parameters (named with their unit) and a null value at which the
 piece changes nothing, so that a score test at the null needs no refit. Each piece
 updates the model's arrays and their exact tangents (tests/test_effects.py checks them
@@ -28,9 +28,9 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .errors import ModelError
-from .likelihood import FrequencyData, Likelihood
-from .model import (_DERIVATIVE_SLOTS, DERIVATIVE_BOUND, INPUT_NAMES, OUTPUT_NAMES,
+from bayeslat.errors import ModelError
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.model.lateral import (_DERIVATIVE_SLOTS, DERIVATIVE_BOUND, INPUT_NAMES, OUTPUT_NAMES,
                     LateralModel, Parameter, Piece)
 
 #: kind -> one-line physical explanation (``bayeslat list effects`` prints it)
@@ -250,7 +250,7 @@ class DerivativeChange(Effect):
 def _forms(aircraft, forms=None):
     if forms is not None:
         return forms
-    from .indicial import unsteady_forms   # lazy: being developed alongside
+    from bayeslat.aero.indicial import unsteady_forms   # lazy: being developed alongside
 
     return unsteady_forms(aircraft, kind="fitted")
 
@@ -296,7 +296,7 @@ class UnsteadyScale(Effect):
         self.terms = _FrequencyCache(self._terms)
 
     def _terms(self, omega):
-        from .transforms import unsteady_terms
+        from bayeslat.aero.transforms import unsteady_terms
 
         ac = self.aircraft
         full = unsteady_terms(self.forms, ac.a_v, ac.a_t, omega, case="I")
@@ -329,7 +329,7 @@ class FinBuildup(Effect):
 
     The build-up adds (S_v/S) a_v y s/(s + 2 z u/c_v) alpha_f to the fin's side-force
     coefficient (the increment over the quasi-steady fin force, as in
-    :mod:`bayeslat.simulate`), with the fin angle alpha_f = (1 + ss_beta - P1/a_v) beta
+    :mod:`bayeslat.sim.simulate`), with the fin angle alpha_f = (1 + ss_beta - P1/a_v) beta
     + (P2/a_v) da of the base case (case III: (1 + ss_beta) beta); the fin force rolls
     by z_v/b and yaws by -l_v/b.
     """
@@ -348,8 +348,8 @@ class FinBuildup(Effect):
         self.terms = _FrequencyCache(self._terms)
 
     def _terms(self, omega):
-        from .forms import steady_value
-        from .transforms import fin_buildup_factor, unsteady_terms
+        from bayeslat.aero.forms import steady_value
+        from bayeslat.aero.transforms import fin_buildup_factor, unsteady_terms
 
         ac = self.aircraft
         lag = ac.a_v * (1 - fin_buildup_factor(self.forms.fin_buildup, omega))
@@ -437,9 +437,9 @@ def make_effect(name: str, aircraft, *, base_case: str = "III", forms=None) -> E
 
     ``base_case`` is the case of the model the piece is added to (the unsteady and fin
     build-up pieces depend on it); ``forms`` the indicial functions for those (default:
-    ``bayeslat.indicial.unsteady_forms(aircraft)``).
+    ``bayeslat.aero.indicial.unsteady_forms(aircraft)``).
     """
-    from .aircraft import load_aircraft
+    from bayeslat.aircraft import load_aircraft
 
     kind, target = parse_effect(name)
     needs_target = kind in ("sensor_delay", "input_delay", "derivative", "bias", "drift")
@@ -549,7 +549,7 @@ class EffectLikelihood(Likelihood):
 
     ``Y = (C + s Cd) X + Cd Dx + D U + sum_e value_e shape_e``; the output pieces'
     parameters are model parameters (their sensitivity is the shape itself). With no
-    output pieces it is exactly :class:`~bayeslat.likelihood.Likelihood`.
+    output pieces it is exactly :class:`~bayeslat.inference.likelihood.Likelihood`.
     """
 
     def __init__(self, model: LateralModel, data: FrequencyData, *,

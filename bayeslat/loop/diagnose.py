@@ -7,7 +7,7 @@
    robust, median-based noise level); coherence of the residuals with the inputs and the
    measured states (sliding windows); band-limited and simulated time-domain residuals.
 2. Tracing (:func:`diagnose`): fit the base model; rank every candidate of the
-   catalogue (:mod:`bayeslat.effects`) by the score (Lagrange-multiplier) statistic
+   catalogue (:mod:`bayeslat.model.effects`) by the score (Lagrange-multiplier) statistic
    LM = g' F^{-1} g at the base fit with the effect's parameters at their null value,
    g = 2 Re sum_k J_k^H S^{-1} v_k and F = 2 Re sum_k J_k^H S^{-1} J_k over the base and
    effect parameters (no refit per candidate), p-value from chi-square with the effect's
@@ -45,16 +45,16 @@ from typing import Iterable, Sequence
 import numpy as np
 from scipy import stats
 
-from .aircraft import DERIVATIVE_NAMES, load_aircraft
-from .effects import (AccelerometerPosition, DerivativeChange, Drift, Effect,
+from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
+from bayeslat.model.effects import (AccelerometerPosition, DerivativeChange, Drift, Effect,
                       FinBuildup, InputDelay, OutputSignal, SensorDelay, UnsteadyScale,
                       VanePosition, candidate_effects, compose, make_effect, make_likelihood,
                       short_name)
-from .errors import ModelError
-from .flightdata import FlightData
-from .likelihood import FrequencyData
-from .mle import FitResult, equation_error_start, fit
-from .model import OUTPUT_NAMES, STATE_NAMES, Derivatives, LateralModel, UnsteadyAero
+from bayeslat.errors import ModelError
+from bayeslat.data.flightdata import FlightData
+from bayeslat.inference.likelihood import FrequencyData
+from bayeslat.inference.mle import FitResult, equation_error_start, fit
+from bayeslat.model.lateral import OUTPUT_NAMES, STATE_NAMES, Derivatives, LateralModel, UnsteadyAero
 
 #: widths (in frequencies) of the windows of the band-localisation scan
 BAND_WINDOWS = (1, 2, 4, 8, 16)
@@ -316,7 +316,7 @@ class _ScaledIndicial:
     """keep + scale (f(t) - keep): an indicial function with its lag (or all of it) scaled."""
 
     def __init__(self, f, keep: float, scale: float):
-        from .forms import steady_value
+        from bayeslat.aero.forms import steady_value
 
         self.f, self.keep, self.scale = f, float(keep), float(scale)
         self.ss = self.keep + self.scale * (steady_value(f) - self.keep)
@@ -334,7 +334,7 @@ def reference_values(data: FlightData, seconds: float = 0.2) -> tuple[np.ndarray
 def simulate_model(model: LateralModel, data: FlightData) -> np.ndarray:
     """Time-domain outputs of ``model`` (at its parameter values) for the inputs of ``data``.
 
-    The simulator (:func:`bayeslat.simulate.simulate`, independent of the frequency-domain
+    The simulator (:func:`bayeslat.sim.simulate.simulate`, independent of the frequency-domain
     model) integrates the derivatives and the unsteady terms from trim; the catalogue
     effects act as in time: input delays shift the inputs, the vane and accelerometer
     positions add (x r + z p)/U and (x r' + z p')/g (rates' derivatives by central
@@ -343,8 +343,8 @@ def simulate_model(model: LateralModel, data: FlightData) -> np.ndarray:
     from trim too (compare with ``data.outputs - reference_values(data)[0]``; a constant
     bias is removed by that reference). Returns ``(n, 5)``.
     """
-    from .forms import steady_value
-    from .simulate import simulate
+    from bayeslat.aero.forms import steady_value
+    from bayeslat.sim.simulate import simulate
 
     vals = dict(zip(model.parameter_set.names, model.parameter_set.values))
     derivs = {n: vals[n] for n in DERIVATIVE_NAMES}
@@ -1001,7 +1001,7 @@ def twin_otter_loop(data_dir, *, band: tuple[float, float] | None = None,
     """
     from pathlib import Path
 
-    from .flightdata import load_twin_otter
+    from bayeslat.data.flightdata import load_twin_otter
 
     data_dir = Path(data_dir)
     est, ac = load_twin_otter(data_dir / "totter_f1_017_data.mat")

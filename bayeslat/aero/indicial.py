@@ -1,6 +1,6 @@
 """The "exact" indicial responses of the seed's vortex systems, and the fit of Eqs. 1-4.
 
-Exact responses (Biot-Savart, :mod:`bayeslat.vortex`), for a unit step at t = 0:
+Exact responses (Biot-Savart, :mod:`bayeslat.aero.vortex`), for a unit step at t = 0:
 
 - ``sigma_beta``: sidewash at the fin a.c. R3 for a unit step in sideslip (d_sigma1);
 - ``sigma_aileron``: sidewash at R3 for a unit step in aileron (d_sigma2);
@@ -25,11 +25,11 @@ end on those values (docs/vortex.md):
   crosses zero); this correction never divides by a quantity that can vanish;
 - d_sigma2: as computed (its steady value defines (d sigma/d delta_a)_ss).
 
-Fits (:func:`fit_indicial`) of the forms of :mod:`bayeslat.forms` (dimensionless in
+Fits (:func:`fit_indicial`) of the forms of :mod:`bayeslat.aero.forms` (dimensionless in
 tau = 2 u t / c_r) by ``scipy.optimize.least_squares`` with bounds and several seeded
 starts, excluding tau < ``tau_near`` ("the region very near to the origin") and, for
 Eq. 3, a few core radii of wake travel around the instant the starting vortex passes
-under R1. ``python -m bayeslat.indicial`` prints the table of fit quality.
+under R1. ``python -m bayeslat.aero.indicial`` prints the table of fit quality.
 """
 
 from __future__ import annotations
@@ -42,9 +42,9 @@ from typing import Mapping
 import numpy as np
 from scipy.optimize import least_squares
 
-from .aircraft import Aircraft, load_aircraft
-from .errors import ModelError
-from .forms import (
+from bayeslat.aircraft import Aircraft, load_aircraft
+from bayeslat.errors import ModelError
+from bayeslat.aero.forms import (
     DownwashAileronForm,
     FinBuildupForm,
     SampledIndicial,
@@ -52,7 +52,7 @@ from .forms import (
     SidewashBetaForm,
     UnsteadyForms,
 )
-from .vortex import VortexGeometry, aileron_system, horseshoe_system, wake_length
+from bayeslat.aero.vortex import VortexGeometry, aileron_system, horseshoe_system, wake_length
 
 __all__ = [
     "DEFAULT_CORE_FRACTION",
@@ -349,7 +349,7 @@ class FitResult:
     (``*_fit``, for Eq. 3 also without the starting-vortex passage window); ``rel_*`` are
     the same divided by |steady value|; ``freq_max_error`` / ``freq_rel_error`` compare
     s L{exact} with s L{form} over ``omega`` (absolute, and divided by max |s L{exact}|)
-    when :mod:`bayeslat.transforms` is available. ``exact`` is the record fitted.
+    when :mod:`bayeslat.aero.transforms` is available. ``exact`` is the record fitted.
     """
 
     forms: UnsteadyForms
@@ -490,7 +490,7 @@ def _fit_all(ac: Aircraft, core_radius, core_model, tau_near, passage_cores, n_s
 
 def _frequency_quality(ac, forms, quality, omega, core_radius, core_model) -> None:
     try:
-        from .transforms import s_laplace
+        from bayeslat.aero.transforms import s_laplace
     except ImportError:  # transforms not built yet: no frequency-domain comparison
         return
     key = _key(ac, "exact", core_radius, core_model)
@@ -571,7 +571,7 @@ def unsteady_forms(aircraft: Aircraft | str, kind: str = "fitted") -> UnsteadyFo
     """The airplane's indicial functions for the lateral model (cached).
 
     ``kind="fitted"``: the forms of seed Eqs. 1-4 fitted by :func:`fit_indicial` (default
-    settings). ``kind="exact"``: :class:`~bayeslat.forms.SampledIndicial` objects of the
+    settings). ``kind="exact"``: :class:`~bayeslat.aero.forms.SampledIndicial` objects of the
     exact responses on :func:`sampled_time_grid` (0 to 60 s, fine where the vortices pass
     the tail), with the same Eq. 4 fin build-up form.
     """

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import LateralModel
+from bayeslat.model.lateral import LateralModel
 
 AILERON_DERIVATIVES = ("Cyda", "Clda", "Cnda")
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .likelihood import Likelihood
+from bayeslat.inference.likelihood import Likelihood
 
 
 @dataclass(frozen=True)
@@ -256,7 +256,7 @@ def _stability_warnings(model, theta) -> list[str]:
 
 def _noise_floor_warnings(S, Z) -> list[str]:
     """Say so when an output's noise variance sits at the regularising floor."""
-    from .model import OUTPUT_NAMES
+    from bayeslat.model.lateral import OUTPUT_NAMES
 
     floor = _noise_floor(Z)
     at = [OUTPUT_NAMES[i] for i in range(S.shape[0]) if np.real(S[i, i]) <= 1.01 * floor[i]]
@@ -439,7 +439,7 @@ def prediction_error(likelihood: Likelihood, theta: np.ndarray) -> dict[str, flo
     maneuver's boundary values are not predictions). Frequency-domain, over the
     likelihood's band; also the mean over outputs as ``"mean"``.
     """
-    from .model import OUTPUT_NAMES
+    from bayeslat.model.lateral import OUTPUT_NAMES
 
     L = likelihood
     theta = np.asarray(theta, float)[:L.n_model]

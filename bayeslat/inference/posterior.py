@@ -1,6 +1,6 @@
 """Bayesian posteriors of the lateral model with emcee, stored as arviz InferenceData.
 
-The posterior uses the same :class:`~bayeslat.likelihood.Likelihood` object as the MLE
+The posterior uses the same :class:`~bayeslat.inference.likelihood.Likelihood` object as the MLE
 (spec section 7): nothing of the model or of the Whittle likelihood is re-implemented
 here. Parameters are all of the likelihood's (the model's free parameters followed by the
 boundary nuisance parameters).
@@ -49,11 +49,11 @@ import xarray as xr
 from scipy import stats
 from tqdm import tqdm
 
-from .atomic import atomic_write, check_writable
-from .errors import DataError, ModelError, OutputExistsError
-from .likelihood import Likelihood
-from .mle import FitResult
-from .model import INPUT_NAMES, OUTPUT_NAMES
+from bayeslat.atomic import atomic_write, check_writable
+from bayeslat.errors import DataError, ModelError, OutputExistsError
+from bayeslat.inference.likelihood import Likelihood
+from bayeslat.inference.mle import FitResult
+from bayeslat.model.lateral import INPUT_NAMES, OUTPUT_NAMES
 
 with warnings.catch_warnings():
     # arviz 0.23 announces its 1.0 refactor on import; nothing for a user to act on.

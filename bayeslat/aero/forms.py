@@ -20,7 +20,7 @@ Eq3  d_eps    = ss alpha_delta [1 - L q/(q^2 + h^2) - M e^{-N tau}],  q = x_tail
 Eq4  dC_y     = -a_v [1 - y e^{-z tau_v}],  tau_v = 2 u t / c_v
 
 Each form evaluates in physical time t (s) and gives the time-domain constants that the
-Laplace transforms (``bayeslat.transforms``) need.
+Laplace transforms (``bayeslat.aero.transforms``) need.
 """
 
 from __future__ import annotations

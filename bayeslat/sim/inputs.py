@@ -25,7 +25,7 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .errors import ModelError
+from bayeslat.errors import ModelError
 
 DEFAULT_AMPLITUDE = float(np.deg2rad(3.0))
 _CHANNELS = ("dr", "da")

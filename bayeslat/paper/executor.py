@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from .errors import BayeslatError
+from bayeslat.errors import BayeslatError
 
 
 def run_grid(fn: Callable, tasks: Iterable, *, scheduler: str | None = None,
@@ -244,7 +244,7 @@ class EstimateTask:
 
     The maneuver is ``truth_case`` (the seed's studies: case I) flown with ``input``;
     the estimate is the frequency-domain MLE of model ``case`` on ``band`` (rad/s) with
-    the equation-error start (``bayeslat.paper.estimate_case``).
+    the equation-error start (``bayeslat.paper.experiments.estimate_case``).
     """
 
     case: str
@@ -262,19 +262,19 @@ class EstimateTask:
 @functools.lru_cache(maxsize=8)
 def _clean_maneuver(aircraft: str, input: str, case: str, duration: float, dt: float):
     """The noise-free maneuver of a grid point, simulated once per process."""
-    from .simulate import simulate_flight
+    from bayeslat.sim.simulate import simulate_flight
 
     return simulate_flight(aircraft, input=input, case=case, noise=0.0, duration=duration,
                            dt=dt)
 
 
 def estimate(task: EstimateTask):
-    """Run one :class:`EstimateTask`: the case's :class:`~bayeslat.mle.FitResult`.
+    """Run one :class:`EstimateTask`: the case's :class:`~bayeslat.inference.mle.FitResult`.
 
     The noisy maneuver equals ``simulate_flight(..., noise=task.noise, seed=task.seed)``
     (the same noise draw on the same clean response), simulated once per process.
     """
-    from .paper import StudySettings, estimate_case, simulate_truth
+    from bayeslat.paper.experiments import StudySettings, estimate_case, simulate_truth
 
     settings = StudySettings(aircraft=task.aircraft, band=tuple(task.band),
                              duration=task.duration, dt=task.dt, input=task.input,
