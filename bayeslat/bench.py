@@ -60,8 +60,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
-from bayeslat.model.lateral import _output_map
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 
 #: the case I problem of the log-likelihood and ESS figures
 CASE_I = {"aircraft": "navion-sweep30", "duration": 60.0, "band": (0.1, 10.5),
@@ -192,39 +192,17 @@ class NumpySolveLikelihood(Likelihood):
     def residuals(self, theta):
         theta = np.asarray(theta, dtype=float)
         th, Dx = self._split(theta)
-        ws = self.model.workspace(th, self.data.omega)
+        ws = self.model.matrices(th, self.data.omega)
         U = self.data.U
         rhs = ws.B @ U[None, :, :, None]
         if Dx is not None:
             rhs = rhs - self.model.M @ Dx[..., None]
         X = np.linalg.solve(ws.A, rhs)
-        Y = _output_map(ws) @ X + ws.D @ U[None, :, :, None]
+        Y = (ws.C + 1j * self.data.omega[:, None, None] * ws.Cd) @ X + ws.D @ U[None, :, :, None]
         if Dx is not None:
             Y = Y + ws.Cd @ Dx[..., None]
         v = self.data.Z[None] - Y[..., 0]
         return v[0] if theta.ndim == 1 else v
-
-    def residuals_and_jacobian(self, theta):
-        th, Dx = self._split(theta)
-        ws = self.model.workspace(th, self.data.omega, jacobian=True)
-        U = self.data.U[None, :, :, None]
-        Ainv = np.linalg.inv(ws.A)[0]
-        rhs = (ws.B @ U)[0]
-        if Dx is not None:
-            rhs = rhs - self.model.M @ Dx[0][..., None]
-        X = Ainv @ rhs
-        G = _output_map(ws)[0]
-        Y = G @ X + ws.D[0] @ U[0]
-        dG = ws.dC[0] + ws.s[None, :, None, None] * ws.dCd[0]
-        dX = Ainv[None] @ (ws.dB[0] @ U[0][None] - ws.dA[0] @ X[None])
-        dY = dG @ X[None] + G[None] @ dX + ws.dD[0] @ U[0][None]
-        if Dx is not None:
-            Y = Y + ws.Cd[0] @ Dx[0][..., None]
-            dY = dY + ws.dCd[0] @ Dx[0][None, ..., None]
-            dXn = Ainv[None] @ (-(self.model.M @ self._dDx[..., None]))
-            dYn = G[None] @ dXn + ws.Cd[0][None] @ self._dDx[..., None]
-            dY = np.concatenate([dY, dYn], axis=0)
-        return self.data.Z - Y[..., 0], np.moveaxis(dY[..., 0], 0, -1)
 
     def per_frequency_loglike(self, theta, S):
         v = self.residuals(theta)
@@ -262,17 +240,17 @@ def loop_loglike(likelihood: Likelihood, theta: np.ndarray, S: np.ndarray, *,
     M = model.M
     Dx = [_boundary_term(L, th[n_model:]) for th in theta]
     total = np.zeros(len(theta))
-    spaces = ([model.workspace(th[:n_model], data.omega) for th in theta]
+    spaces = ([model.matrices(th[:n_model], data.omega) for th in theta]
               if grid_workspace else None)
     for k in range(data.m):
         for w, th in enumerate(theta):
             if grid_workspace:
                 ws, i = spaces[w], k
             else:
-                ws, i = model.workspace(th[:n_model], data.omega[k:k + 1]), 0
+                ws, i = model.matrices(th[:n_model], data.omega[k:k + 1]), 0
             A, B, C, Cd, D = (getattr(ws, n)[0, i] for n in ("A", "B", "C", "Cd", "D"))
             x = np.linalg.solve(A, B @ data.U[k] - M @ Dx[w][k])
-            y = (C + ws.s[i] * Cd) @ x + Cd @ Dx[w][k] + D @ data.U[k]
+            y = (C + 1j * data.omega[k] * Cd) @ x + Cd @ Dx[w][k] + D @ data.U[k]
             v = data.Z[k] - y
             total[w] += -np.real(v.conj() @ Sinv @ v) - logdet
     return total
@@ -381,32 +359,22 @@ def _twin_otter(quick: bool) -> dict:
     data, aircraft = load_twin_otter(mat)
     band = (2 * math.pi * 0.1, 2 * math.pi * 1.5 + 1e-9)
     fdata = FrequencyData.from_flight(data, band, step=2 * math.pi * 0.02, detrend=True)
-    model = LateralModel(aircraft, "III")
-    results, times = {}, {}
-    for label, cls in (("", Likelihood), ("_numpy_solve", NumpySolveLikelihood)):
-        L = cls(model, fdata, noise="sidpac")
-        times[label], results[label] = time_calls(lambda: fit(L, equation_error_start(L)),
-                                                  0.0, 3 if quick else 15)
-    r = results[""]
+    L = Likelihood(LateralModel(aircraft, "III"), fdata, noise="sidpac")
+    timing, r = time_calls(lambda: fit(L, equation_error_start(L)), 0.0, 3 if quick else 15)
     reference = json.loads(ref.read_text())["frequency_domain_output_error"]
     sign = {"Clda": -1.0, "Cnda": -1.0}     # bayeslat's aileron sign is SIDPAC's negated
     dev = {n: abs(sign.get(n, 1.0) * r.value(n) - v) / reference["cramer_rao"][n]
            for n, v in reference["estimate"].items()}
-    same = float(np.max(np.abs(r.values - results["_numpy_solve"].values)
-                        / np.abs(results["_numpy_solve"].values)))
     return {
-        "twin_otter_mle_s": times[""].best,
-        "twin_otter_mle_numpy_solve_s": times["_numpy_solve"].best,
+        "twin_otter_mle_s": timing.best,
         "sidpac_fdoe_reference_s": SIDPAC_FDOE_REFERENCE_S,
-        "twin_otter_speedup_vs_sidpac": SIDPAC_FDOE_REFERENCE_S / times[""].best,
-        "twin_otter_timings_s": {"bayeslat": asdict(times[""]),
-                                 "numpy_solve": asdict(times["_numpy_solve"])},
+        "twin_otter_speedup_vs_sidpac": SIDPAC_FDOE_REFERENCE_S / timing.best,
+        "twin_otter_timings_s": {"bayeslat": asdict(timing)},
         "twin_otter_problem": {"parameters": len(r.names), "frequencies": int(fdata.m),
                                "noise": "sidpac", "iterations": int(r.iterations),
                                "converged": bool(r.converged)},
         "twin_otter_estimates": {n: r.value(n) for n in r.names},
         "twin_otter_max_deviation_in_published_bounds": max(dev.values()),
-        "twin_otter_max_rel_difference_vs_numpy_solve": same,
     }
 
 

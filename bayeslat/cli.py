@@ -180,7 +180,7 @@ def _cmd_simulate(args) -> int:
 def _load_for_estimation(args):
     """Flight data, model and frequency data for estimate/sample/diagnose."""
     from bayeslat.data.flightdata import aircraft_from_flight_data, read_flight_data
-    from bayeslat.inference.likelihood import FrequencyData
+    from bayeslat.data.frequency import FrequencyData
     from bayeslat.model.lateral import LateralModel
 
     data = read_flight_data(args.data)

@@ -13,7 +13,7 @@ import numpy as np
 import _studykit as kit
 from bayeslat.paper import experiments as paper
 from bayeslat.paper import published as seed_tables
-from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.names import OUTPUT_NAMES
 from bayeslat.plots.responses import plot_time_responses
 
 NOISE = 0.05

@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 import _studykit as kit
-from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.names import OUTPUT_NAMES
 from bayeslat.sim.simulate import add_noise, simulate_flight
 
 DELAY_S = 0.06

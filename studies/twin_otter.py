@@ -21,9 +21,11 @@ import numpy as np
 
 import _studykit as kit
 from bayeslat.data.flightdata import load_twin_otter
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import equation_error_start, fit
-from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
+from bayeslat.names import OUTPUT_NAMES
+from bayeslat.model.lateral import LateralModel
 from bayeslat.plots.responses import plot_time_responses
 from bayeslat.sim.simulate import simulate
 

@@ -14,7 +14,8 @@ import numpy as np
 
 import _studykit as kit
 from bayeslat.aero.indicial import fit_indicial, unsteady_forms
-from bayeslat.model.lateral import INPUT_NAMES, OUTPUT_NAMES, LateralModel
+from bayeslat.names import INPUT_NAMES, OUTPUT_NAMES
+from bayeslat.model.lateral import LateralModel
 from bayeslat.plots.vortex import plot_indicial_fit, plot_vortex_system
 
 AIRPLANES = ("navion", "navion-sweep30")

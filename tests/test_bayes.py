@@ -14,7 +14,8 @@ from matplotlib.figure import Figure
 
 from bayeslat.inference import posterior as bayes
 from bayeslat.errors import ModelError, OutputExistsError
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import fit
 from bayeslat.model.lateral import LateralModel
 from bayeslat.plots import posterior as posterior_plots

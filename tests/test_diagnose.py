@@ -20,14 +20,16 @@ from bayeslat.aircraft import load_aircraft
 from bayeslat.loop.diagnose import (LoopResult, _ScaledIndicial, band_scan,
                                band_limited_time_series, coherence_scan, diagnose,
                                simulate_model, time_histories, twin_otter_loop, whiteness_test)
-from bayeslat.model.effects import compose, make_effect, make_likelihood
+from bayeslat.model.effects import compose, make_effect
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.data.flightdata import FlightData
 from bayeslat.aero.forms import steady_value
 from bayeslat.data.fourier import fourier_transform
 from bayeslat.aero.indicial import unsteady_forms
 from bayeslat.sim.inputs import make_input
-from bayeslat.inference.likelihood import FrequencyData
-from bayeslat.model.lateral import INPUT_NAMES, OUTPUT_NAMES, LateralModel
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.names import INPUT_NAMES, OUTPUT_NAMES
+from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import add_noise, foh_discretise, simulate, simulate_flight, state_space
 
 AC = "navion-sweep30"
@@ -336,7 +338,7 @@ def test_time_domain_model_matches_the_frequency_domain_one():
         "derivative:Cyr.d_Cyr": 0.2, "aileron_vortex.scale_aileron": 0.8})
     y = simulate_model(model, data)
     fd = FrequencyData.from_flight(dataclasses.replace(data, outputs=y), (0.1, 10.0))
-    L = make_likelihood(model, fd)
+    L = Likelihood(model, fd)
     v = L.residuals(L.theta0)
     rel = np.sqrt(np.mean(np.abs(v) ** 2, axis=0) / np.mean(np.abs(fd.Z) ** 2, axis=0))
     assert np.all(rel < 5e-3), rel
@@ -346,7 +348,7 @@ def test_time_domain_model_matches_the_frequency_domain_one():
             **{effect.parameters[0].name: value})
         fd = FrequencyData.from_flight(
             dataclasses.replace(data, outputs=simulate_model(model, data)), (0.1, 10.0))
-        L = make_likelihood(model, fd)
+        L = Likelihood(model, fd)
         v = L.residuals(L.theta0)
         assert np.all(np.sqrt(np.mean(np.abs(v) ** 2, axis=0) /
                               np.mean(np.abs(fd.Z) ** 2, axis=0)) < 1e-3), name

@@ -32,9 +32,11 @@ from bayeslat.inference import posterior as bayes
 from bayeslat.errors import DataError
 from bayeslat.data.flightdata import FlightData, validate
 from bayeslat.data.fourier import natural_grid, uniform_grid
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import equation_error_start, fit
-from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
+from bayeslat.names import OUTPUT_NAMES
+from bayeslat.model.lateral import LateralModel
 from bayeslat.aero.transforms import unsteady_terms
 
 T = 30.0

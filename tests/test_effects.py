@@ -6,13 +6,14 @@ from types import MappingProxyType
 import numpy as np
 import pytest
 
-from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
-from bayeslat.model.effects import (EFFECT_KINDS, NOT_IN_CATALOGUE, EffectLikelihood,
-                              candidate_effects, compose, make_effect, make_likelihood,
-                              short_name, visibility)
+from bayeslat.names import DERIVATIVE_NAMES
+from bayeslat.aircraft import load_aircraft
+from bayeslat.model.effects import (EFFECT_KINDS, NOT_IN_CATALOGUE, candidate_effects, compose, make_effect, short_name, visibility)
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.errors import ModelError
 from bayeslat.data.fourier import fourier_transform
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import simulate_flight, state_space
 
@@ -41,7 +42,7 @@ def _set(L, theta, values):
 
 def _relative_residual(model, data, values):
     fd = FrequencyData.from_flight(data, (0.1, 10.0))
-    L = make_likelihood(model, fd)
+    L = Likelihood(model, fd)
     v = L.residuals(_set(L, L.theta0, values))
     return np.sqrt(np.mean(np.abs(v) ** 2, axis=0) / np.mean(np.abs(fd.Z) ** 2, axis=0))
 
@@ -57,7 +58,7 @@ def test_catalogue_lists_every_required_kind_with_an_explanation():
 def test_tangents_of_every_effect_match_finite_differences(aircraft, flight, natural):
     fd = FrequencyData.from_flight(flight, (0.1, 10.0), step=None if natural else 0.15)
     model = compose(LateralModel(aircraft, "III"), [make_effect(n, aircraft) for n in ALL])
-    L = make_likelihood(model, fd)
+    L = Likelihood(model, fd)
     rng = np.random.default_rng(0)
     theta = L.theta0.copy()
     n_model = len(model.param_names)
@@ -82,7 +83,7 @@ def test_effects_at_their_null_values_change_nothing(aircraft, flight):
     fd = FrequencyData.from_flight(flight, (0.1, 10.0), step=0.15)
     base = LateralModel(aircraft, "III")
     model = compose(base, [make_effect(n, aircraft) for n in ALL])
-    L0, L1 = Likelihood(base, fd), make_likelihood(model, fd)
+    L0, L1 = Likelihood(base, fd), Likelihood(model, fd)
     theta1 = np.array([dict(zip(L0.names, L0.theta0)).get(n, 0.0) for n in L1.names])
     np.testing.assert_allclose(L1.residuals(theta1), L0.residuals(L0.theta0), atol=1e-15)
 
@@ -219,7 +220,7 @@ def test_candidates_depend_on_what_the_transform_can_see(aircraft, flight):
 def test_effect_likelihood_without_output_pieces_is_the_package_likelihood(aircraft, flight):
     fd = FrequencyData.from_flight(flight, (0.1, 10.0))
     model = compose(LateralModel(aircraft, "III"), [make_effect("sensor_delay:r", aircraft)])
-    a, b = Likelihood(model, fd), EffectLikelihood(model, fd)
+    a, b = Likelihood(model, fd), Likelihood(model, fd)
     theta = a.theta0 + 0.01
     np.testing.assert_array_equal(a.residuals(theta), b.residuals(theta))
     np.testing.assert_array_equal(a.residuals_and_jacobian(theta)[1],

@@ -33,7 +33,8 @@ import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
+from bayeslat.names import DERIVATIVE_NAMES
+from bayeslat.aircraft import load_aircraft
 from bayeslat.cli import main
 from bayeslat.errors import AircraftError, BayeslatError, DataError
 from bayeslat.data.flightdata import (REQUIRED_COLUMNS, UNITS, aircraft_from_flight_data,

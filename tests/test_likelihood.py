@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import fit
 from bayeslat.model.lateral import LateralModel
 

@@ -88,16 +88,35 @@ def test_parameters_named_free_fixed_bounded():
         model.predict(np.zeros(3), np.ones(2))
 
 
-def test_jacobian_tangents_match_finite_differences():
-    model = LateralModel("navion", ay="side_force")
-    omega = np.array([0.5, 2.0])
-    th = model.theta0
-    ws = model.workspace(th, omega, jacobian=True)
-    h = 1e-6
-    for i in range(th.size):
-        e = np.zeros_like(th)
-        e[i] = h
-        wp, wm = model.workspace(th + e, omega), model.workspace(th - e, omega)
-        for name in ("A", "B", "C", "D"):
-            fd = (getattr(wp, name) - getattr(wm, name)) / (2 * h)
-            np.testing.assert_allclose(getattr(ws, "d" + name)[:, i], fd, atol=1e-7)
+def test_response_jacobian_matches_finite_differences():
+    """dY/dtheta and dY/dDx of ``response`` against central differences of Y itself,
+    with a boundary term, both ay forms and system and output pieces in the model."""
+    from bayeslat.model.effects import compose, make_effect
+
+    rng = np.random.default_rng(3)
+    omega = np.array([0.5, 2.0, 7.0])
+    U = rng.standard_normal((3, 2)) + 1j * rng.standard_normal((3, 2))
+    dx = 0.1 * (rng.standard_normal((3, 4)) + 1j * rng.standard_normal((3, 4)))
+    for ay in ("side_force", "kinematic"):
+        base = LateralModel("navion", ay=ay)
+        effects = [make_effect(n, base.aircraft) for n in
+                   ("vane_position:beta", "accelerometer_position:ay", "sensor_delay:r",
+                    "input_delay:da", "drift:p")]
+        model = compose(base, effects)
+        th = model.theta0 + 0.01 * rng.standard_normal(model.theta0.size)
+        Y, dY, dYx = model.response(th, omega, U, dx, duration=12.0, jacobian=True)
+        np.testing.assert_allclose(Y, model.response(th, omega, U, dx, duration=12.0),
+                                   rtol=1e-13)
+        h = 1e-6
+        for i in range(th.size):
+            e = np.zeros_like(th)
+            e[i] = h
+            fd = (model.response(th + e, omega, U, dx, duration=12.0)
+                  - model.response(th - e, omega, U, dx, duration=12.0)) / (2 * h)
+            np.testing.assert_allclose(dY[..., i], fd, atol=1e-6 * np.abs(fd).max() + 1e-12)
+        for k in range(4):
+            e = np.zeros(4)
+            e[k] = 1.0
+            diff = (model.response(th, omega, U, dx + e, duration=12.0)
+                    - model.response(th, omega, U, dx, duration=12.0))   # Y is linear in Dx
+            np.testing.assert_allclose(dYx[..., k], diff, atol=1e-10)

@@ -12,7 +12,8 @@ import pytest
 from bayeslat.paper import experiments as paper
 from bayeslat.aircraft import load_aircraft
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import equation_error_start, fit
 from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import add_noise, simulate_flight

@@ -27,7 +27,8 @@ import xarray as xr
 import bayeslat
 from bayeslat.inference import posterior as bayes
 from bayeslat.errors import DataError, ModelError, OutputExistsError
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import fit
 from bayeslat.model.lateral import LateralModel
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from bayeslat.data.flightdata import load_twin_otter
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import equation_error_start, fit, prediction_error
 from bayeslat.model.lateral import LateralModel
 

@@ -16,13 +16,8 @@ from types import MappingProxyType
 from typing import Mapping
 
 from bayeslat.errors import AircraftError
+from bayeslat.names import DERIVATIVE_NAMES
 
-#: Derivative names in the package's canonical order (spec section 1).
-DERIVATIVE_NAMES = (
-    "Cyb", "Cyp", "Cyr", "Cydr", "Cyda",
-    "Clb", "Clp", "Clr", "Cldr", "Clda",
-    "Cnb", "Cnp", "Cnr", "Cndr", "Cnda",
-)
 
 FT = 0.3048
 SLUG = 14.593902937

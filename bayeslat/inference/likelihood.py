@@ -1,100 +1,34 @@
-"""Frequency-domain data and the one likelihood the MLE, the posterior and the loop share.
+"""The one likelihood the MLE, the posterior and the loop share.
 
 Whittle (complex Gaussian) likelihood of the output-error residuals v_k = Z_k - Y_k(theta)
-at frequencies omega_k (spec section 6):
+at frequencies omega_k, with Y from the model's forward evaluator ``model.response``
+(the likelihood holds the data, the boundary nuisance, the noise form and the band, and
+calls nothing else of the model):
 
     ln p = -sum_k [ v_k^H S^{-1} v_k + ln det(pi S) ],   S = (1/m) sum_k v_k v_k^H,
     Fisher F = 2 Re sum_k J_k^H S^{-1} J_k,   J_k = dY_k / d theta.
 
 Boundary terms. A record that does not start and end at trim adds
-``Dx(omega) = x(T) e^{-j omega T} - x(0)`` (``Y = (C + s Cd) A^{-1}(B U - M Dx) + Cd Dx + D U``).
-Its real nuisance parameters are estimated with the rest: on the natural grid
-omega_k = 2 pi k / T, ``Dx = x(T) - x(0)`` (4 parameters ``dx_<state>``); on any other
-grid x(0) and x(T) separately (8 parameters ``x0_<state>``, ``xT_<state>``). With
-SIDPAC's end-point detrending both ends are zero and there is no boundary term.
+``Dx(omega) = x(T) e^{-j omega T} - x(0)`` to the model's response. Its real nuisance
+parameters are estimated with the rest: on the natural grid omega_k = 2 pi k / T,
+``Dx = x(T) - x(0)`` (4 parameters ``dx_<state>``); on any other grid x(0) and x(T)
+separately (8 parameters ``x0_<state>``, ``xT_<state>``). With end-point detrending both
+ends are zero and there is no boundary term.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from bayeslat.errors import DataError, ModelError
-from bayeslat.data.flightdata import FlightData
-from bayeslat.data.fourier import endpoint_detrend, fourier_transform, natural_grid, uniform_grid
-from bayeslat.model.lateral import (OUTPUT_NAMES, STATE_NAMES, BatchLU, LateralModel, _dot, _output_map,
-                    _output_spectra)
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.errors import ModelError
+from bayeslat.model.lateral import LateralModel
+from bayeslat.names import BOUNDARY_FORMS, NOISE_FORMS, STATE_NAMES
 
-NOISE_FORMS = ("diagonal", "full", "sidpac")
 #: walker x frequency pairs evaluated at once by the batched residuals
 _BLOCK_POINTS = 8192
-
-
-@dataclass(frozen=True)
-class FrequencyData:
-    """Fourier transforms of one maneuver on a frequency grid.
-
-    ``Z`` (m, 5) output spectra [beta, p, r, phi, ay], ``U`` (m, 2) input spectra
-    [dr, da]; ``x_start``/``x_end`` the measured states at the record's ends (used as
-    the boundary nuisance parameters' starting values).
-    """
-
-    omega: np.ndarray
-    Z: np.ndarray
-    U: np.ndarray
-    duration: float
-    natural: bool
-    detrended: bool
-    x_start: np.ndarray
-    x_end: np.ndarray
-    band: tuple[float, float]
-    source: str = "<memory>"
-    settings: dict = field(default_factory=dict)
-
-    @property
-    def m(self) -> int:
-        return self.omega.size
-
-    @classmethod
-    def from_flight(cls, data: FlightData, band: tuple[float, float] = (0.1, 10.0), *,
-                    step: float | None = None, detrend: bool = False,
-                    method: str = "spline", input_method: str | None = None) -> "FrequencyData":
-        """Transform a maneuver on ``band`` (rad/s).
-
-        ``step`` None uses the natural grid 2 pi k / T; a step in rad/s gives a uniform
-        (zoom) grid (SIDPAC's Twin Otter example: 0.02 Hz = 0.1257 rad/s).
-        ``detrend`` removes from every channel the line joining its end samples first.
-        ``method`` is the Fourier method of the outputs; ``input_method`` that of the
-        inputs, by default "linear" when the metadata says the inputs are held linear
-        between samples (``input_hold: linear``, as the simulator does: then that
-        transform is exact) and ``method`` otherwise.
-        """
-        t = data.t - data.t[0]
-        T = float(t[-1])
-        nyquist = math.pi / data.dt
-        if band[1] > nyquist:
-            raise DataError(f"{data.source}: band upper edge {band[1]:g} rad/s lies above the "
-                            f"Nyquist frequency pi/dt = {nyquist:.4g} rad/s of these data "
-                            f"(dt = {data.dt:g} s); expected hi <= {nyquist:.4g} rad/s")
-        omega = natural_grid(T, band) if step is None else uniform_grid(band, step)
-        y, u = data.outputs, data.inputs
-        if detrend:
-            y, u = endpoint_detrend(y), endpoint_detrend(u)
-        Z = fourier_transform(t, y, omega, method)
-        if input_method is None:
-            hold = str(data.metadata.get("input_hold", ""))
-            input_method = "linear" if hold.startswith("linear") else method
-        U = fourier_transform(t, u, omega, input_method)
-        if not np.any(np.abs(U) > 0):
-            raise DataError(f"{data.source}: the inputs carry no energy in band {band} rad/s")
-        return cls(omega=omega, Z=Z, U=U, duration=T, natural=step is None,
-                   detrended=detrend, x_start=y[0, :4].copy(), x_end=y[-1, :4].copy(),
-                   band=(float(band[0]), float(band[1])), source=data.source,
-                   settings={"step_rad_s": step, "method": method,
-                             "input_method": input_method, "detrend": detrend,
-                             "aileron_sign": str(data.metadata.get("aileron_sign", "bayeslat"))})
 
 
 class Likelihood:
@@ -111,18 +45,24 @@ class Likelihood:
       Hermitian matrix, so the imaginary parts of the cross-spectra enter with the
       opposite sign. Identical to "full" when the cross-spectra are real. Offered to
       reproduce published SIDPAC results (docs/decisions.md, Twin Otter).
+
+    ``mask`` (m, 5) weights residual entries 0/1.
     """
 
     def __init__(self, model: LateralModel, data: FrequencyData, *, boundary: str = "auto",
-                 noise: str = "diagonal"):
+                 noise: str = "diagonal", mask: np.ndarray | None = None):
         if noise not in NOISE_FORMS:
             raise ModelError(f"unknown noise form '{noise}'; expected one of {NOISE_FORMS}")
+        if boundary not in BOUNDARY_FORMS:
+            raise ModelError(f"unknown boundary treatment '{boundary}'; expected one of "
+                             f"{', '.join(BOUNDARY_FORMS)}")
         self.model, self.data, self.noise = model, data, noise
+        #: (m, 5) weights 0/1 of residual entries (a band of one output left out); with a
+        #: mask, use a fixed noise covariance (S estimated from masked residuals is low)
+        self.mask = None if mask is None else np.asarray(mask, dtype=float)
         self._weights_cache: tuple | None = None
         if boundary == "auto":
             boundary = "none" if data.detrended else ("delta" if data.natural else "ends")
-        if boundary not in ("none", "delta", "ends"):
-            raise ModelError(f"unknown boundary treatment '{boundary}'")
         self.boundary = boundary
         if boundary == "delta":
             self.nuisance_names = tuple(f"dx_{s}" for s in STATE_NAMES)
@@ -181,83 +121,37 @@ class Likelihood:
         """v = Z - Y(theta): ``(m, 5)`` for one theta or ``(nb, m, 5)`` for a batch."""
         theta = np.asarray(theta, dtype=float)
         th, Dx = self._split(theta)
-        omega, Z, U, M = self.data.omega, self.data.Z, self.data.U, self.model.M
+        data = self.data
         # Blocks of at most _BLOCK_POINTS walker-frequency pairs keep every temporary
         # array small enough for the allocator to reuse (no fresh pages per call).
-        step = max(1, _BLOCK_POINTS // omega.size)
-        if th.shape[0] <= step:
-            v = Z[None] - _output_spectra(self.model.workspace(th, omega), M, U, Dx)
-        else:
-            v = np.empty((th.shape[0],) + Z.shape, complex)
-            for i in range(0, th.shape[0], step):
-                block = slice(i, i + step)
-                ws = self.model.workspace(th[block], omega)
-                v[block] = Z - _output_spectra(ws, M, U, None if Dx is None else Dx[block])
+        step = max(1, _BLOCK_POINTS // data.m)
+        v = np.empty((th.shape[0],) + data.Z.shape, complex)
+        for i in range(0, th.shape[0], step):
+            block = slice(i, i + step)
+            Y = self.model.response(th[block], data.omega, data.U,
+                                    None if Dx is None else Dx[block], duration=data.duration)
+            np.subtract(data.Z, Y, out=v[block])
+        if self.mask is not None:
+            v *= self.mask
         return v[0] if theta.ndim == 1 else v
 
     def residuals_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals (m, 5) and dY/dtheta (m, 5, n) for one theta, exact sensitivities.
 
-        One LU factorisation of A per frequency serves the solve and all sensitivities:
-        dX = A^{-1} (dB U - dA X - M dDx), entry by entry over the frequencies.
+        The model's own sensitivities for its parameters; for the boundary nuisance,
+        the model's transfer dY/dDx times dDx/d(nuisance).
         """
         th, Dx = self._split(theta)
-        ws = self.model.workspace(th, self.data.omega, jacobian=True)
-        M, U = self.model.M, self.data.U
-        u = [U[:, j] for j in range(U.shape[1])]
-        A, B, dA, dB = ws.A[0], ws.B[0], ws.dA[0], ws.dB[0]
-        dx = None if Dx is None else [Dx[0][:, j] for j in range(4)]
-        lu = BatchLU(A)
-        rhs = [_dot([B[:, i, j] for j in range(len(u))], u) for i in range(4)]
-        if dx is not None:
-            rhs = [rhs[i] - _dot(M[i], dx) for i in range(4)]
-        X = lu.solve_rows(rhs)                                   # 4 x (m,)
-        sens = [_dot([dB[..., i, j] for j in range(len(u))], u)
-                - _dot([dA[..., i, j] for j in range(4)], X) for i in range(4)]   # 4 x (P, m)
-        n_nuis = self._dDx.shape[0]
-        if n_nuis:
-            ddx = [self._dDx[..., j] for j in range(4)]          # 4 x (n_nuis, m)
-            sens = [np.concatenate([sens[i], -_dot(M[i], ddx)]) for i in range(4)]
-        dX = lu.solve_rows(sens)                                 # 4 x (P + n_nuis, m)
-        P = ws.npar
-        if ws.output_materialised or ws.output_rows is None:
-            return self._dense_outputs(ws, X, dX, Dx, P)
-        rows = ws.output_rows
-        s = ws.s
-        c = [e if isinstance(e, float) else e[0] for e in rows.c]
-        ay = _dot(c, X)
-        day = _dot(c, dX)
-        if any(rows.cd):
-            ay = ay + _dot(rows.cd, [s * X[j] + (0 if dx is None else dx[j]) for j in range(4)])
-            day = day + _dot(rows.cd, [s * dX[j] for j in range(4)])
-            if n_nuis:
-                day[P:] += _dot(rows.cd, ddx)
-        if rows.d is not None:
-            ay = ay + _dot([e[0] for e in rows.d], u)
-        if rows.dc is not None:
-            day[:P] += _dot([e[0] for e in rows.dc], X)
-        if rows.dd is not None:
-            day[:P] += _dot([e[0] for e in rows.dd], u)
-        v = self.data.Z - np.stack(X + [ay], axis=-1)
-        J = np.stack(dX + [day], axis=1)                         # (n, 5, m)
-        return v, J.transpose(2, 1, 0)
-
-    def _dense_outputs(self, ws, X, dX, Dx, P):
-        """Residuals and Jacobian with the materialised C, Cd, D (a system piece built them)."""
-        U = self.data.U[:, :, None]
-        X = np.stack(X, axis=-1)[..., None]                      # (m, 4, 1)
-        dX = np.stack(dX, axis=-1)[..., None]                    # (n, m, 4, 1)
-        G = _output_map(ws)[0]                                   # (m, 5, 4)
-        Y = G @ X + ws.D[0] @ U
-        dG = ws.dC[0] + ws.s[None, :, None, None] * ws.dCd[0]    # (P, m, 5, 4)
-        dY = G @ dX                                              # (n, m, 5, 1)
-        dY[:P] += dG @ X + ws.dD[0] @ U
-        if Dx is not None:
-            Y = Y + ws.Cd[0] @ Dx[0][..., None]
-            dY[:P] += ws.dCd[0] @ Dx[0][..., None]
-            dY[P:] += ws.Cd[0] @ self._dDx[..., None]
-        v = self.data.Z - Y[..., 0]
-        return v, dY[..., 0].transpose(1, 2, 0)
+        data = self.data
+        Y, dY, dYx = self.model.response(th[0], data.omega, data.U,
+                                         None if Dx is None else Dx[0],
+                                         duration=data.duration, jacobian=True)
+        v = data.Z - Y
+        if self._dDx.shape[0]:
+            dY = np.concatenate([dY, np.einsum("kij,nkj->kin", dYx, self._dDx)], axis=-1)
+        if self.mask is not None:
+            v, dY = v * self.mask, dY * self.mask[..., None]
+        return v, dY
 
     # ----- noise and likelihood
     def noise_covariance(self, v: np.ndarray) -> np.ndarray:
@@ -318,5 +212,14 @@ class Likelihood:
     def fisher(self, theta: np.ndarray, S: np.ndarray) -> np.ndarray:
         """F = 2 Re sum_k J_k^H S^{-1} J_k at theta."""
         _, J = self.residuals_and_jacobian(theta)
-        Sinv = np.linalg.inv(S)
-        return 2 * np.real(np.einsum("kip,ij,kjq->pq", J.conj(), Sinv, J))
+        return information(J, np.linalg.inv(S))
+
+
+def information(J: np.ndarray, Sinv: np.ndarray) -> np.ndarray:
+    """Fisher information 2 Re sum_k J_k^H S^{-1} J_k of sensitivities ``J`` (m, 5, n)."""
+    return 2 * np.real(np.einsum("kip,ij,kjq->pq", J.conj(), Sinv, J, optimize=True))
+
+
+def score(J: np.ndarray, Sinv: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Gradient of sum_k v_k^H S^{-1} v_k with respect to theta (v = Z - Y): -2 Re J^H S^-1 v."""
+    return -2 * np.real(np.einsum("kip,ij,kj->p", J.conj(), Sinv, v, optimize=True))

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bayeslat.inference.likelihood import Likelihood
+from bayeslat.inference.likelihood import Likelihood, information, score
+from bayeslat.names import OUTPUT_NAMES
 
 
 @dataclass(frozen=True)
@@ -72,11 +73,6 @@ class FitResult:
 
 def _finite_or_none(x: float):
     return float(x) if np.isfinite(x) else None
-
-
-def _whiten(S: np.ndarray) -> np.ndarray:
-    """L with L^H L = S^{-1} (so |L v|^2 = v^H S^{-1} v)."""
-    return np.linalg.cholesky(np.linalg.inv(S)).conj().T
 
 
 def _cost(v: np.ndarray, Sinv: np.ndarray) -> float:
@@ -137,7 +133,7 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
     it = total
     Sinv = np.linalg.inv(S)
     cost = _cost(v, Sinv)
-    F = 2 * np.real(np.einsum("kip,ij,kjq->pq", J.conj(), Sinv, J, optimize=True))
+    F = information(J, Sinv)
     cov, crb, info_warn = _bounds(F, L.names, theta, L.n_model)
     warnings += info_warn
     corr = _correlation(cov)
@@ -179,8 +175,8 @@ def _lm_fixed_noise(L, theta, v, J, S, lo, hi, max_steps, rtol, step_tol, state)
     Sinv = np.linalg.inv(S)
     for step_no in range(1, max(max_steps, 0) + 1):
         cost = _cost(v, Sinv)
-        F = 2 * np.real(np.einsum("kip,ij,kjq->pq", J.conj(), Sinv, J, optimize=True))
-        g = -2 * np.real(np.einsum("kip,ij,kj->p", J.conj(), Sinv, v, optimize=True))  # d cost / d theta
+        F = information(J, Sinv)
+        g = score(J, Sinv, v)  # d cost / d theta
         diag = np.diag(F).copy()
         informative = diag > 1e-14 * max(diag.max(), 1e-300)
         idx = np.flatnonzero(informative)
@@ -256,8 +252,6 @@ def _stability_warnings(model, theta) -> list[str]:
 
 def _noise_floor_warnings(S, Z) -> list[str]:
     """Say so when an output's noise variance sits at the regularising floor."""
-    from bayeslat.model.lateral import OUTPUT_NAMES
-
     floor = _noise_floor(Z)
     at = [OUTPUT_NAMES[i] for i in range(S.shape[0]) if np.real(S[i, i]) <= 1.01 * floor[i]]
     if not at:
@@ -366,13 +360,13 @@ def equation_error_start(likelihood: Likelihood) -> np.ndarray:
     X = data.Z[:, :4]
     U = data.U
     th0 = model.theta0.copy()
-    ws = model.workspace(th0, data.omega, jacobian=True)
-    s = ws.s
-    Q = model._Q
-    lhs_all = s[:, None] * (X @ model.M.T) - X @ model._F_kin.T          # (m, 4)
-    base_x = np.einsum("mrc,mc->mr", ws.Cx[0], X) + np.einsum("mrc,mc->mr", ws.Cu[0], U)
-    reg = (np.einsum("pmrc,mc->pmr", ws.dCx[0], X)
-           + np.einsum("pmrc,mc->pmr", ws.dCu[0], U))                    # (P, m, 3)
+    eq = model.state_equation(th0, data.omega)
+    s = 1j * data.omega
+    Q = eq.Q
+    lhs_all = s[:, None] * (X @ eq.M.T) - X @ eq.F_kin.T                 # (m, 4)
+    base_x = np.einsum("mrc,mc->mr", eq.Cx, X) + np.einsum("mrc,mc->mr", eq.Cu, U)
+    reg = (np.einsum("pmrc,mc->pmr", eq.dCx, X)
+           + np.einsum("pmrc,mc->pmr", eq.dCu, U))                       # (P, m, 3)
     lin = base_x - np.einsum("p,pmr->mr", th0, reg)                      # pieces other than theta
     for r in range(3):
         cols = [p for p in range(len(free)) if np.any(np.abs(reg[p, :, r]) > 0)]
@@ -422,7 +416,7 @@ def fit_json(result: FitResult, likelihood: Likelihood) -> dict:
         "parameters": params,
         "free_parameters": list(result.names),
         "noise_covariance": np.real(result.noise_covariance).tolist(),
-        "outputs": ["beta", "p", "r", "phi", "ay"],
+        "outputs": list(OUTPUT_NAMES),
         "correlation": [[_finite_or_none(c) for c in row] for row in result.correlation],
         "warnings": list(result.warnings),
         "source": data.source,
@@ -439,8 +433,6 @@ def prediction_error(likelihood: Likelihood, theta: np.ndarray) -> dict[str, flo
     maneuver's boundary values are not predictions). Frequency-domain, over the
     likelihood's band; also the mean over outputs as ``"mean"``.
     """
-    from bayeslat.model.lateral import OUTPUT_NAMES
-
     L = likelihood
     theta = np.asarray(theta, float)[:L.n_model]
     full = np.concatenate([theta, L.nuisance0])

@@ -53,7 +53,7 @@ from bayeslat.atomic import atomic_write, check_writable
 from bayeslat.errors import DataError, ModelError, OutputExistsError
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import FitResult
-from bayeslat.model.lateral import INPUT_NAMES, OUTPUT_NAMES
+from bayeslat.names import INPUT_NAMES, OUTPUT_NAMES
 
 with warnings.catch_warnings():
     # arviz 0.23 announces its 1.0 refactor on import; nothing for a user to act on.

@@ -28,8 +28,8 @@ def aileron_offsets(aircraft, forms=None) -> dict[str, float]:
     case2 = LateralModel(aircraft, "II", forms=forms)
     case3 = LateralModel(aircraft, "III")
     omega = np.array([1.0])
-    du = (case2.workspace(case2.theta0, omega).Cu[0, 0, :, 1]
-          - case3.workspace(case3.theta0, omega).Cu[0, 0, :, 1])
+    du = (case2.state_equation(case2.theta0, omega).Cu[0, :, 1]
+          - case3.state_equation(case3.theta0, omega).Cu[0, :, 1])
     return dict(zip(AILERON_DERIVATIVES, np.real(du).tolist()))
 
 

@@ -1,31 +1,37 @@
-"""The lateral equations of motion in the frequency domain (spec section 4).
+"""The lateral equations of motion in the frequency domain: the one forward evaluator.
 
-One model object serves the MLE, the posterior and the diagnosis loop: named parameters
-and ``predict(theta, omega)``, which broadcasts over a leading batch of parameter vectors
-(walkers) and over frequencies with no Python loop over either.
+The model's contract is three members, and every consumer (MLE, posterior, loop,
+benchmarks, plots) uses only these: ``param_names``, ``theta0`` and
 
-Structure. The model is assembled from composable *pieces* in two stages:
+    response(theta, omega, U, dx=None, *, duration=None, jacobian=False)
 
-1. aerodynamic stage: pieces add to the coefficient matrices ``Cx`` (3 x 4: CY, Cl, Cn
-   per state beta, p, r, phi) and ``Cu`` (3 x 2: per input dr, da), possibly frequency
-   dependent (the unsteady terms P1..P3);
+the output spectra Y of a finite record (and dY/dtheta), batched over a leading axis of
+parameter vectors (walkers) and over frequencies with no Python loop over either.
+``predict`` is ``response`` with U the identity (the frequency response).
+
+Structure. The model is assembled from composable pieces (:mod:`bayeslat.model.pieces`,
+:mod:`bayeslat.model.effects`) in three stages:
+
+1. aerodynamic pieces add to the coefficient matrices ``Cx`` (3 x 4: CY, Cl, Cn per
+   state beta, p, r, phi) and ``Cu`` (3 x 2: per input dr, da);
 2. the rigid-body equations turn coefficients into ``A(omega) x = B u`` with
    ``A = s M - F_kin - Q Cx``, ``B = Q Cu``, ``Q = diag(qS/(mU), qSb/Ix, qSb/Iz)``,
    ``M`` the Ixz inertia coupling, ``F_kin`` the kinematics (alpha0, theta0), and the
    output equation ``z = C x + Cd x' + D u``;
-3. system stage: pieces change A, B, C, Cd, D (sensor and input delays, sensor positions).
-
-Each piece also propagates exact first derivatives with respect to the free parameters
-(forward mode, product rule where a piece multiplies), so the likelihood gets exact
-sensitivities from the same pass.
+3. system pieces change A, B, C, Cd, D (sensor and input delays, sensor positions);
+   output pieces add signals independent of the inputs (bias, drift).
 
 Equations (SI, rad; ay in g):
   CY = Cyb beta + Cyp p b/(2U) + Cyr r b/(2U) + Cydr dr + Cyda da   (Cl, Cn alike)
   beta' = (qS/(mU)) CY + sin(a0) p - cos(a0) r + (g cos(th0)/U) phi
   Ix p' - Ixz r' = qSb Cl,   Iz r' - Ixz p' = qSb Cn,   phi' = p + tan(th0) r
   ay = qS CY/(m g)  ("side_force"), or (U/g)(beta' - sin(a0) p + cos(a0) r) - cos(th0) phi
-  ("kinematic"; the seed's C row [jw/k7, 0, 1/k7, -1] for a0 = th0 = 0).
-With a0 = th0 = Ixz = 0 this is the seed's Eq. 15-16 with k1..k7.
+  ("kinematic"; the paper's C row [jw/k7, 0, 1/k7, -1] for a0 = th0 = 0).
+With a0 = th0 = Ixz = 0 this is the paper's Eq. 15-16 with k1 = qS/(mU), k2 = qSb/(2mU^2),
+k3 = qSb/Ix, k4 = qSb^2/(2 Ix U), k5 = qSb/Iz, k6 = qSb^2/(2 Iz U), k7 = g/U.
+
+Cases: I = every unsteady term, II = time lags omitted (the steady aileron vortex terms
+kept), III = quasi-steady (no vortex system).
 """
 
 from __future__ import annotations
@@ -36,363 +42,56 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from bayeslat.aircraft import DERIVATIVE_NAMES, Aircraft, LateralConstants, load_aircraft
+from bayeslat.aero.indicial import unsteady_forms
+from bayeslat.aircraft import Aircraft, LateralConstants, load_aircraft
 from bayeslat.errors import ModelError
-
-STATE_NAMES = ("beta", "p", "r", "phi")
-INPUT_NAMES = ("dr", "da")
-OUTPUT_NAMES = ("beta", "p", "r", "phi", "ay")
-CASES = ("I", "II", "III")
-
-#: where each derivative sits: (matrix, coefficient row, column, rate-scaled?)
-_DERIVATIVE_SLOTS = {}
-for _row, _c in enumerate(("Cy", "Cl", "Cn")):
-    for _col, (_suffix, _rate) in enumerate((("b", False), ("p", True), ("r", True))):
-        _DERIVATIVE_SLOTS[_c + _suffix] = ("x", _row, _col, _rate)
-    for _col, _suffix in enumerate(("dr", "da")):
-        _DERIVATIVE_SLOTS[_c + _suffix] = ("u", _row, _col, False)
-
-DERIVATIVE_BOUND = 5.0
-
-
-class _BoundedCache(dict):
-    """A small memo: values computed once per key (a frequency grid, a parameter layout);
-    emptied when it would hold more than ``size`` entries, so long runs over many grids
-    cannot grow it without bound."""
-
-    def __init__(self, size: int = 16):
-        super().__init__()
-        self.size = size
-
-    def get_or_compute(self, key, compute):
-        if key not in self:
-            if len(self) >= self.size:
-                self.clear()
-            self[key] = compute()
-        return self[key]
-
-
-def _grid_key(omega: np.ndarray) -> bytes:
-    """Cache key of a frequency grid."""
-    return np.ascontiguousarray(omega, dtype=float).tobytes()
+from bayeslat.model.linalg import entries_first, entries_last
+from bayeslat.model.memo import BoundedCache, grid_key
+from bayeslat.model.parameters import ParameterSet
+from bayeslat.model.pieces import TAIL_KEYS, FinBuildup, LinearDerivatives, Piece, UnsteadyTerm
+from bayeslat.model.workspace import OutputRows, Workspace, output_spectra
+from bayeslat.names import AY_FORMS, CASES, DERIVATIVE_NAMES
 
 
 @dataclass(frozen=True)
-class Parameter:
-    """A named model parameter: value (start or truth), free or fixed, bounds, unit."""
+class StateSpace:
+    """``A(omega) x = B u - M Dx``, ``z = C x + Cd x' + D u``: arrays ``(nb, nw, rows, cols)``."""
 
-    name: str
-    value: float
-    free: bool = True
-    lower: float = -math.inf
-    upper: float = math.inf
-    unit: str = "-"
-    description: str = ""
-
-
-class Workspace:
-    """Arrays one model evaluation builds, with their tangents (d/d free parameter).
-
-    Shapes: batch ``nb``, frequencies ``nw``, free parameters ``npar``. Values are
-    ``(nb, nw, rows, cols)``; tangents ``(nb, npar, nw, rows, cols)`` (None when no
-    Jacobian is wanted).
-
-    Layout: the model stores each array component-major (every matrix entry a contiguous
-    ``(nb, nw)`` block) and exposes it in the shapes above as a transposed view, so pieces
-    index and update them as usual while the batched solve reads contiguous blocks.
-    The output matrices ``C``, ``Cd``, ``D`` and their tangents are built on first access
-    (a system piece that changes them, or a caller that reads them); until then the
-    likelihood uses their known form (``output_rows``) and never fills the zeros.
-    """
-
-    _LAZY = ("C", "Cd", "D", "dC", "dCd", "dD")
-
-    def __init__(self, omega, s, nb, npar, Cx, Cu, dCx=None, dCu=None, A=None, B=None,
-                 C=None, Cd=None, D=None, dA=None, dB=None, dC=None, dCd=None, dD=None):
-        self.omega, self.s, self.nb, self.npar = omega, s, nb, npar
-        self.Cx, self.Cu, self.dCx, self.dCu = Cx, Cu, dCx, dCu
-        self.A, self.B, self.dA, self.dB = A, B, dA, dB
-        self.output_rows: OutputRows | None = None
-        for name, value in (("C", C), ("Cd", Cd), ("D", D), ("dC", dC), ("dCd", dCd),
-                            ("dD", dD)):
-            if value is not None:
-                setattr(self, name, value)
-
-    def __getattr__(self, name):
-        # only reached for attributes not set yet: the lazy output matrices
-        if name in Workspace._LAZY:
-            rows = self.__dict__.get("output_rows")
-            if rows is None:
-                return None
-            value = rows.materialise(name)
-            setattr(self, name, value)
-            return value
-        raise AttributeError(f"'Workspace' object has no attribute '{name}'")
-
-    @property
-    def jacobian(self) -> bool:
-        return self.dCx is not None
-
-    @property
-    def output_materialised(self) -> bool:
-        """Whether C, Cd or D exist as arrays (a piece or a caller asked for them)."""
-        return any(n in self.__dict__ for n in ("C", "Cd", "D"))
-
-
-@dataclass
-class OutputRows:
-    """The rigid-body output equation before any system piece: states, then ay.
-
-    ``z = C x + Cd x' + D u`` with rows 0-3 of C the identity (beta, p, r, phi), rows 0-3
-    of Cd and D zero, and row 4 (ay) given here: ``c`` (4 entries, arrays ``(nb, nw)`` or
-    numbers), ``cd`` (4 numbers), ``d`` (2 arrays or None); tangents ``dc``, ``dd``
-    (arrays ``(nb, npar, nw)``, or None).
-    """
-
-    nb: int
-    nw: int
-    npar: int
-    jacobian: bool
-    c: tuple
-    cd: tuple
-    d: tuple | None
-    dc: tuple | None = None
-    dd: tuple | None = None
-
-    def materialise(self, name: str) -> np.ndarray | None:
-        """The full array ``name`` (C, Cd, D or a tangent) as the model defines it."""
-        tangent = name.startswith("d") and name != "D"
-        if tangent and not self.jacobian:
-            return None
-        cols = 2 if name in ("D", "dD") else 4
-        lead = (self.nb, self.npar, self.nw) if tangent else (self.nb, self.nw)
-        buf = np.zeros((5, cols) + lead, complex)
-        if name == "C":
-            for i in range(4):
-                buf[i, i] = 1.0
-        row = {"C": self.c, "Cd": self.cd, "D": self.d, "dC": self.dc, "dCd": None,
-               "dD": self.dd}[name]
-        if row is not None:
-            for j, entry in enumerate(row):
-                buf[4, j] = entry
-        return _entries_last(buf)
-
-
-class Piece:
-    """A composable term of the model (subclass and override ``apply``).
-
-    ``stage`` is "aero" (changes Cx, Cu) or "system" (changes A, B, C, Cd, D).
-    ``parameters`` are the piece's own; ``apply`` receives their values as an array
-    ``(nb, n_own)`` and, for each, the column of the free-parameter tangent axis (or -1
-    when the parameter is fixed).
-    """
-
-    name: str = "piece"
-    stage: str = "aero"
-    description: str = ""
-
-    @property
-    def parameters(self) -> tuple[Parameter, ...]:
-        return ()
-
-    def apply(self, ws: Workspace, values: np.ndarray, columns: Sequence[int],
-              model: "LateralModel") -> None:
-        raise NotImplementedError
-
-
-class Derivatives(Piece):
-    """The quasi-steady stability and control derivatives (linear in the parameters)."""
-
-    name = "derivatives"
-    stage = "aero"
-    description = "quasi-steady stability and control derivatives"
-
-    def __init__(self, values: dict[str, float], fixed: Iterable[str] = (),
-                 bound: float = DERIVATIVE_BOUND):
-        fixed = set(fixed)
-        self._parameters = tuple(
-            Parameter(n, float(values[n]), n not in fixed, -bound, bound, "1/rad",
-                      "stability/control derivative")
-            for n in DERIVATIVE_NAMES)
-        self._tangent_cache = _BoundedCache()
-
-    @property
-    def parameters(self) -> tuple[Parameter, ...]:
-        return self._parameters
-
-    def apply(self, ws, values, columns, model):
-        rate = model.constants.b / (2 * model.constants.U)
-        for i, p in enumerate(self._parameters):
-            matrix, row, col, is_rate = _DERIVATIVE_SLOTS[p.name]
-            scale = rate if is_rate else 1.0
-            target = ws.Cx if matrix == "x" else ws.Cu
-            target[:, :, row, col] += (scale * values[:, i])[:, None]
-        if ws.jacobian:
-            # the tangents of linear terms are constants: one cached block per matrix
-            for dtarget, matrix in ((ws.dCx, "x"), (ws.dCu, "u")):
-                dtarget += self._tangent(matrix, rate, tuple(columns), ws.npar,
-                                         dtarget.shape[3:])[None, :, None]
-
-    def _tangent(self, matrix, rate, columns, npar, shape) -> np.ndarray:
-        def compute():
-            out = np.zeros((npar,) + shape)
-            for i, p in enumerate(self._parameters):
-                where, row, col, is_rate = _DERIVATIVE_SLOTS[p.name]
-                if where == matrix and columns[i] >= 0:
-                    out[columns[i], row, col] += rate if is_rate else 1.0
-            return out
-
-        return self._tangent_cache.get_or_compute((matrix, rate, columns, npar), compute)
-
-
-class UnsteadyAero(Piece):
-    """The seed's unsteady terms P1, P2, P3 (sidewash lag from beta; aileron vortex system).
-
-    Case I uses the full transforms, case II their steady values (time lags omitted);
-    a model for case III simply has no such piece. The terms enter (spec section 4):
-    CY_beta += k8 P1, Cl_beta += k10 P1, Cn_beta -= k11 P1,
-    CY_da -= k8 P2, Cl_da -= k10 P2 + k9 P3, Cn_da += k11 P2.
-    """
-
-    name = "unsteady"
-    stage = "aero"
-
-    def __init__(self, forms, a_v: float, a_t: float, case: str = "I"):
-        if case not in ("I", "II"):
-            raise ModelError(f"unsteady terms exist for cases I and II, not '{case}'")
-        self.forms, self.a_v, self.a_t, self.case = forms, a_v, a_t, case
-        self.description = f"unsteady vortex aerodynamics, case {case}"
-        self._cache = _BoundedCache()
-
-    def terms(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """P1, P2, P3 on a frequency grid (evaluated once per grid, then cached)."""
-        from bayeslat.aero.transforms import unsteady_terms
-
-        def compute():
-            P = unsteady_terms(self.forms, self.a_v, self.a_t, np.asarray(omega, float),
-                               case=self.case)
-            return tuple(np.asarray(p, dtype=complex) for p in P)
-
-        return self._cache.get_or_compute(_grid_key(omega), compute)
-
-    def apply(self, ws, values, columns, model):
-        k = model.constants
-        P1, P2, P3 = self.terms(ws.omega)
-        ws.Cx[:, :, 0, 0] += k.k8 * P1
-        ws.Cx[:, :, 1, 0] += k.k10 * P1
-        ws.Cx[:, :, 2, 0] -= k.k11 * P1
-        ws.Cu[:, :, 0, 1] -= k.k8 * P2
-        ws.Cu[:, :, 1, 1] -= k.k10 * P2 + k.k9 * P3
-        ws.Cu[:, :, 2, 1] += k.k11 * P2
-
-
-class FinBuildup(Piece):
-    """Fin side-force build-up (seed Eq. 4, 8): the fin force lags its angle.
-
-    The fin's force is the Duhamel integral of dC_y = -a_v [1 - y e^{-rate t}] over its
-    angle alpha_f = beta + sigma1 + sigma2, i.e. Phi(s) = 1 - y s/(s + rate) times the
-    quasi-steady force -a_v alpha_f. The increment over the quasi-steady force (which
-    the derivatives already hold) is dCY = -k8 a_v (Phi - 1) alpha_f, rolling with
-    z_v/b and yawing with -l_v/b:
-    alpha_f = (1 + ss_beta) beta - (P1/a_v) beta + (P2/a_v) da, with P1, P2 of the
-    model's case (case III: alpha_f = (1 + ss_beta) beta).
-    """
-
-    name = "fin_buildup"
-    stage = "aero"
-    description = "fin side-force build-up (seed Eq. 4)"
-
-    def __init__(self, forms, a_v: float, a_t: float, case: str):
-        if forms is None or forms.fin_buildup is None:
-            raise ModelError("fin build-up needs UnsteadyForms with a fin_buildup form (Eq. 4)")
-        self.forms, self.a_v, self.a_t, self.case = forms, a_v, a_t, case
-        self._cache = _BoundedCache()
-
-    def _gains(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        from bayeslat.aero.forms import steady_value
-        from bayeslat.aero.transforms import fin_buildup_factor, unsteady_terms
-
-        def compute():
-            phi1 = fin_buildup_factor(self.forms.fin_buildup, omega) - 1
-            ss_beta = steady_value(self.forms.sidewash_beta)
-            P1, P2, _ = unsteady_terms(self.forms, self.a_v, self.a_t, omega, case=self.case)
-            return -self.a_v * phi1 * (1 + ss_beta) + phi1 * P1, -phi1 * P2
-
-        return self._cache.get_or_compute(_grid_key(omega), compute)
-
-    def apply(self, ws, values, columns, model):
-        k = model.constants
-        beta_gain, da_gain = self._gains(ws.omega)
-        for row, arm in ((0, k.k8), (1, k.k10), (2, -k.k11)):
-            ws.Cx[:, :, row, 0] += arm * beta_gain
-            ws.Cu[:, :, row, 1] += arm * da_gain
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    Cd: np.ndarray
+    D: np.ndarray
+    M: np.ndarray
 
 
 @dataclass(frozen=True)
-class ParameterSet:
-    """All parameters of a model in order, with the free subset as a vector."""
+class StateEquation:
+    """The state equations in coefficient form at theta, for equation-error regression.
 
-    parameters: tuple[Parameter, ...]
+    ``s (M X)_r - (F_kin X)_r = Q_r (Cx_r X + Cu_r U)`` for the rows r = beta, p, r;
+    ``Cx`` ``(nw, 3, 4)``, ``Cu`` ``(nw, 3, 2)`` and their tangents ``dCx``, ``dCu``
+    ``(npar, nw, 3, cols)`` with respect to the free parameters.
+    """
 
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(p.name for p in self.parameters)
-
-    @property
-    def free_names(self) -> tuple[str, ...]:
-        return tuple(p.name for p in self.parameters if p.free)
-
-    @property
-    def free_mask(self) -> np.ndarray:
-        return np.array([p.free for p in self.parameters])
-
-    @property
-    def values(self) -> np.ndarray:
-        return np.array([p.value for p in self.parameters])
-
-    @property
-    def theta0(self) -> np.ndarray:
-        """The free parameters' current values as a vector."""
-        return self.values[self.free_mask]
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        free = [p for p in self.parameters if p.free]
-        return (np.array([p.lower for p in free]), np.array([p.upper for p in free]))
-
-    def __getitem__(self, name: str) -> Parameter:
-        for p in self.parameters:
-            if p.name == name:
-                return p
-        raise ModelError(f"no parameter '{name}'; parameters are {', '.join(self.names)}")
-
-    def full(self, theta: np.ndarray) -> np.ndarray:
-        """Free vector(s) ``(..., n_free)`` -> all parameters ``(nb, n_all)``."""
-        theta = np.asarray(theta, dtype=float)
-        mask = self.free_mask
-        if theta.shape[-1] != mask.sum():
-            raise ModelError(
-                f"theta has {theta.shape[-1]} entries; the model has {mask.sum()} free "
-                f"parameters ({', '.join(self.free_names)})")
-        batch = theta.reshape(-1, theta.shape[-1])
-        out = np.broadcast_to(self.values, (batch.shape[0], mask.size)).copy()
-        out[:, mask] = batch
-        return out
-
-    def as_dict(self, theta: np.ndarray) -> dict[str, float]:
-        """One free vector -> {name: value} for all parameters."""
-        return dict(zip(self.names, self.full(theta)[0].tolist()))
+    M: np.ndarray
+    F_kin: np.ndarray
+    Q: np.ndarray
+    Cx: np.ndarray
+    Cu: np.ndarray
+    dCx: np.ndarray
+    dCu: np.ndarray
 
 
 class LateralModel:
-    """Linear lateral-directional model: named parameters and batched ``predict``.
+    """Linear lateral-directional model: named parameters and the batched ``response``.
 
     Parameters
     ----------
     aircraft : Aircraft or str
         The airplane (flight condition, mass data, geometry, a-priori derivatives).
     case : {"I", "II", "III"}
-        I = all unsteady terms, II = time lags omitted, III = quasi-steady (spec 4).
+        I = all unsteady terms, II = time lags omitted, III = quasi-steady.
     forms : UnsteadyForms, optional
         The indicial functions for cases I and II; by default the fitted Eq. 1-4 forms
         of ``bayeslat.aero.indicial.unsteady_forms(aircraft)``.
@@ -400,11 +99,13 @@ class LateralModel:
         Form of the lateral-acceleration output (identical predictions for this model;
         they differ once sensor-position effects or boundary terms are involved).
     fin_buildup : bool
-        Add the fin side-force build-up of seed Eq. 4 (for Fig. 6).
+        Add the fin side-force build-up of Eq. 4 (for the paper's Fig. 6).
     pieces : sequence of Piece
         Further terms (e.g. the diagnosis loop's effects), applied after the built-in ones.
     fixed : iterable of str, optional
         Derivatives held fixed (default: the aircraft file's ``[estimation] fixed``).
+    derivatives : dict, optional
+        Derivative values (default: the aircraft file's).
     """
 
     def __init__(self, aircraft: Aircraft | str, case: str = "III", *, forms=None,
@@ -414,22 +115,24 @@ class LateralModel:
         self.aircraft = load_aircraft(aircraft)
         if case not in CASES:
             raise ModelError(f"unknown case '{case}'; expected one of {', '.join(CASES)}")
-        if ay not in ("side_force", "kinematic"):
-            raise ModelError(f"unknown ay form '{ay}'; expected 'side_force' or 'kinematic'")
+        if ay not in AY_FORMS:
+            raise ModelError(f"unknown ay form '{ay}'; expected one of {', '.join(AY_FORMS)}")
         self.case, self.ay = case, ay
         self.constants: LateralConstants = self.aircraft.constants()
         fixed = self.aircraft.fixed if fixed is None else tuple(fixed)
-        base = [Derivatives(derivatives or dict(self.aircraft.derivatives), fixed)]
+        base: list[Piece] = [LinearDerivatives.base(derivatives or dict(self.aircraft.derivatives),
+                                                    fixed)]
         if case in ("I", "II") or fin_buildup:
-            self.aircraft.require("S_v", "a_v", "z_v", "l_v", "S_t", "ybar_t", "a_t")
+            self.aircraft.require(*TAIL_KEYS)
             if forms is None:
-                from bayeslat.aero.indicial import unsteady_forms
-
                 forms = unsteady_forms(self.aircraft, kind="fitted")
+        ac = self.aircraft
+        if case == "I":
+            base.append(UnsteadyTerm("sidewash_lag", forms, ac.a_v, ac.a_t, case="I"))
         if case in ("I", "II"):
-            base.append(UnsteadyAero(forms, self.aircraft.a_v, self.aircraft.a_t, case))
+            base.append(UnsteadyTerm("aileron_vortex", forms, ac.a_v, ac.a_t, case=case))
         if fin_buildup:
-            base.append(FinBuildup(forms, self.aircraft.a_v, self.aircraft.a_t, case))
+            base.append(FinBuildup(forms, ac.a_v, ac.a_t, case))
         self.forms, self.fin_buildup = forms, fin_buildup
         self._n_base = len(base)
         self.pieces: tuple[Piece, ...] = tuple(base) + tuple(pieces)
@@ -446,27 +149,51 @@ class LateralModel:
             self._slices.append(slice(start, start + n))
             start += n
         k = self.constants
-        self._M = np.array([[1, 0, 0, 0], [0, 1, -k.Ixz / k.Ix, 0],
-                            [0, -k.Ixz / k.Iz, 1, 0], [0, 0, 0, 1]], dtype=float)
-        self._F_kin = np.array([
+        self.M = np.array([[1, 0, 0, 0], [0, 1, -k.Ixz / k.Ix, 0],
+                           [0, -k.Ixz / k.Iz, 1, 0], [0, 0, 0, 1]], dtype=float)
+        self.F_kin = np.array([
             [0, math.sin(k.alpha0), -math.cos(k.alpha0), k.g * math.cos(k.theta0) / k.U],
             [0, 0, 0, 0], [0, 0, 0, 0], [0, 1, math.tan(k.theta0), 0]], dtype=float)
-        self._Q = np.array([k.qbar * k.S / (k.mass * k.U), k.qbar * k.S * k.b / k.Ix,
-                            k.qbar * k.S * k.b / k.Iz])
-        self._grid_cache = _BoundedCache()
+        self.Q = np.array([k.qbar * k.S / (k.mass * k.U), k.qbar * k.S * k.b / k.Ix,
+                           k.qbar * k.S * k.b / k.Iz])
+        self._grid_cache = BoundedCache()
 
-    # ----- construction helpers (new objects; a model is never changed in place)
-    def with_pieces(self, *pieces: Piece) -> "LateralModel":
-        """A new model with further pieces appended."""
-        return self._rebuild(pieces=self.pieces_extra + tuple(pieces))
+    # ----- new models (a model is never changed in place)
+    @property
+    def pieces_extra(self) -> tuple[Piece, ...]:
+        """The pieces beyond the base model's (the loop's effects)."""
+        return self.pieces[self._n_base:]
+
+    def with_pieces(self, *pieces: Piece, replace: bool = False) -> "LateralModel":
+        """A new model with further pieces appended (``replace``: instead of the extra
+        pieces it has), keeping every parameter's value and free flag."""
+        return self.at_condition(pieces=tuple(pieces) if replace
+                                 else self.pieces_extra + tuple(pieces))
+
+    def at_condition(self, aircraft: Aircraft | str | None = None, *,
+                     pieces: Sequence[Piece] | None = None) -> "LateralModel":
+        """The same model structure and parameter values for another airplane or flight
+        condition (and/or another set of extra pieces)."""
+        values = {p.name: p for p in self.parameter_set.parameters}
+        derivs = {n: values[n].value for n in DERIVATIVE_NAMES}
+        fixed = [n for n in DERIVATIVE_NAMES if not values[n].free]
+        model = LateralModel(self.aircraft if aircraft is None else aircraft, self.case,
+                             forms=self.forms, ay=self.ay,
+                             pieces=self.pieces_extra if pieces is None else pieces,
+                             fixed=fixed, derivatives=derivs, fin_buildup=self.fin_buildup)
+        keep = {n: {"value": p.value, "free": p.free} for n, p in values.items()
+                if n in model.parameter_set.names}
+        return model.with_parameters(**keep)
 
     def with_parameters(self, **changes) -> "LateralModel":
         """A new model whose parameters have new values and/or free flags.
 
         ``changes`` maps a name to a value, or to a dict with ``value``/``free``/bounds.
         """
-        new = object.__new__(LateralModel)
-        new.__dict__.update(self.__dict__)
+        unknown = set(changes) - set(self.parameter_set.names)
+        if unknown:
+            raise ModelError(f"unknown parameter(s) {sorted(unknown)}; parameters are "
+                             f"{', '.join(self.parameter_set.names)}")
         params = []
         for p in self.parameter_set.parameters:
             c = changes.get(p.name)
@@ -476,27 +203,10 @@ class LateralModel:
                 params.append(replace(p, **c))
             else:
                 params.append(replace(p, value=float(c)))
-        unknown = set(changes) - set(self.parameter_set.names)
-        if unknown:
-            raise ModelError(f"unknown parameter(s) {sorted(unknown)}; parameters are "
-                             f"{', '.join(self.parameter_set.names)}")
+        new = object.__new__(LateralModel)
+        new.__dict__.update(self.__dict__)
         new.parameter_set = ParameterSet(tuple(params))
         return new
-
-    @property
-    def pieces_extra(self) -> tuple[Piece, ...]:
-        return self.pieces[self._n_base:]
-
-    def _rebuild(self, pieces) -> "LateralModel":
-        values = {p.name: p for p in self.parameter_set.parameters}
-        derivs = {n: values[n].value for n in DERIVATIVE_NAMES}
-        fixed = [n for n in DERIVATIVE_NAMES if not values[n].free]
-        model = LateralModel(self.aircraft, self.case, forms=self.forms, ay=self.ay,
-                             pieces=pieces, fixed=fixed, derivatives=derivs,
-                             fin_buildup=self.fin_buildup)
-        keep = {n: {"value": p.value, "free": p.free} for n, p in values.items()
-                if n in model.parameter_set.names}
-        return model.with_parameters(**keep)
 
     # ----- parameters
     @property
@@ -509,289 +219,137 @@ class LateralModel:
         """The free parameters' values (truth for simulation, start for estimation)."""
         return self.parameter_set.theta0
 
-    # ----- evaluation
-    def workspace(self, theta: np.ndarray, omega: np.ndarray, jacobian: bool = False) -> Workspace:
-        """Evaluate all pieces: A, B, C, Cd, D (and tangents) for a batch and a grid."""
+    # ----- the forward evaluator
+    def response(self, theta: np.ndarray, omega: np.ndarray, U: np.ndarray,
+                 dx: np.ndarray | None = None, *, duration: float | None = None,
+                 jacobian: bool = False):
+        """Output spectra of a finite record: ``Y = (C + s Cd) X + Cd Dx + D U (+ signals)``.
+
+        ``X = A^{-1} (B U - M Dx)`` with the boundary term ``Dx = x(T) e^{-jwT} - x(0)``.
+
+        Parameters
+        ----------
+        theta : array, ``(n_free,)`` or ``(nb, n_free)``
+        omega : array ``(nw,)``, rad/s
+        U : array ``(nw, 2)``, input spectra [dr, da]
+        dx : array ``(nw, 4)`` or ``(nb, nw, 4)``, optional boundary term
+        duration : float, optional
+            Record length T, s (needed by output signals such as bias and drift).
+        jacobian : bool
+            Also return the sensitivities.
+
+        Returns
+        -------
+        Y : ``(nw, 5)`` or ``(nb, nw, 5)``
+        dY : ``(..., nw, 5, n_free)`` (with ``jacobian``), dY/dtheta
+        dY_ddx : ``(..., nw, 5, 4)`` (with ``jacobian``), dY/dDx (Y is linear in Dx)
+        """
+        theta = np.asarray(theta, dtype=float)
         omega = np.asarray(omega, dtype=float)
+        ws, full = self._workspace(theta, omega, jacobian)
+        if dx is not None:
+            dx = np.broadcast_to(dx, (ws.nb, omega.size, 4))
+        out = output_spectra(ws, self.M, U, dx, jacobian)
+        Y, dY = (out[0], out[1]) if jacobian else (out, None)
+        columns = self.parameter_set.columns
+        for piece, sl in zip(self.pieces, self._slices):
+            if piece.stage == "output":
+                piece.add_output(Y, dY, full[:, sl], columns[sl], omega, duration)
+        if theta.ndim == 1:
+            out = tuple(o[0] for o in out) if jacobian else out[0]
+        return out
+
+    def predict(self, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """Frequency response H(j omega) from inputs [dr, da] to outputs z: ``response``
+        with U the identity. Returns ``(nw, 5, 2)`` or ``(nb, nw, 5, 2)`` complex."""
+        omega = np.asarray(omega, dtype=float)
+        eye = np.eye(2)
+        return np.stack([self.response(theta, omega, np.broadcast_to(eye[j], (omega.size, 2)))
+                         for j in range(2)], axis=-1)
+
+    def matrices(self, theta: np.ndarray, omega: np.ndarray) -> StateSpace:
+        """The dense state-space matrices at theta (inspection and independent checks;
+        ``response`` never forms them unless a system piece needs them)."""
+        ws, _ = self._workspace(np.asarray(theta, float), np.asarray(omega, float), False)
+        ws.dense_outputs()
+        return StateSpace(ws.A, ws.B, ws.C, ws.Cd, ws.D, self.M)
+
+    def state_equation(self, theta: np.ndarray, omega: np.ndarray) -> StateEquation:
+        """The coefficient form of the state equations at one theta (see StateEquation)."""
+        ws, _ = self._workspace(np.asarray(theta, float), np.asarray(omega, float), True)
+        return StateEquation(self.M, self.F_kin, self.Q, ws.Cx[0], ws.Cu[0],
+                             ws.dCx[0], ws.dCu[0])
+
+    def eigenvalues(self, theta: np.ndarray | None = None) -> np.ndarray:
+        """Eigenvalues of the quasi-steady state matrix (unsteady terms at omega = 0)."""
+        theta = self.theta0 if theta is None else theta
+        ws, _ = self._workspace(np.asarray(theta, float), np.zeros(1), False)
+        F = -ws.A[0, 0]  # A(0) = -F for s = 0
+        return np.linalg.eigvals(np.linalg.solve(self.M, F))
+
+    # ----- evaluation
+    def _workspace(self, theta: np.ndarray, omega: np.ndarray, jacobian: bool):
+        """Evaluate the aero and system pieces: A, B, C, Cd, D (and tangents)."""
         if omega.ndim != 1:
             raise ModelError("omega must be a one-dimensional array of frequencies in rad/s")
         full = self.parameter_set.full(theta)
-        nb, nw = full.shape[0], omega.size
-        free_mask = self.parameter_set.free_mask
-        npar = int(free_mask.sum())
-        ws = Workspace(
-            omega=omega, s=1j * omega, nb=nb, npar=npar,
-            Cx=_component_major((3, 4), (nb, nw)), Cu=_component_major((3, 2), (nb, nw)),
-            dCx=_component_major((3, 4), (nb, npar, nw)) if jacobian else None,
-            dCu=_component_major((3, 2), (nb, npar, nw)) if jacobian else None)
-        columns_all = np.where(free_mask, np.cumsum(free_mask) - 1, -1)
+        columns = self.parameter_set.columns
+        ws = Workspace(omega, full.shape[0], int(self.parameter_set.free_mask.sum()), jacobian)
         staged = list(zip(self.pieces, self._slices))
         for piece, sl in staged:
             if piece.stage == "aero":
-                piece.apply(ws, full[:, sl], columns_all[sl], self)
+                piece.apply(ws, full[:, sl], columns[sl], self)
         self._rigid_body(ws)
+        if any(piece.stage == "system" for piece in self.pieces):
+            ws.dense_outputs()          # system pieces change C, Cd, D entry by entry
         for piece, sl in staged:
             if piece.stage == "system":
-                piece.apply(ws, full[:, sl], columns_all[sl], self)
-        return ws
+                piece.apply(ws, full[:, sl], columns[sl], self)
+        return ws, full
 
     def _grid_matrix(self, omega: np.ndarray) -> np.ndarray:
         """``s M - F_kin`` on a grid, component-major ``(4, 4, nw)`` (cached per grid)."""
         def compute():
             s = 1j * omega
             return np.ascontiguousarray(
-                np.moveaxis(s[:, None, None] * self._M - self._F_kin, 0, -1))
+                np.moveaxis(s[:, None, None] * self.M - self.F_kin, 0, -1))
 
-        return self._grid_cache.get_or_compute(_grid_key(omega), compute)
+        return self._grid_cache.get_or_compute(grid_key(omega), compute)
 
     def _rigid_body(self, ws: Workspace) -> None:
-        k, Q = self.constants, self._Q
+        k = self.constants
         nb, nw = ws.Cx.shape[:2]
-        Qc = Q[:, None, None, None]
+        Qc = self.Q[:, None, None, None]
         A0 = self._grid_matrix(ws.omega)[:, :, None, :]                # (4, 4, 1, nw)
         A = np.empty((4, 4, nb, nw), complex)
-        np.multiply(-Qc, _entries_first(ws.Cx), out=A[:3])
+        np.multiply(-Qc, entries_first(ws.Cx), out=A[:3])
         A[:3] += A0[:3]
         A[3] = A0[3]
         B = np.empty((4, 2, nb, nw), complex)
-        np.multiply(Qc, _entries_first(ws.Cu), out=B[:3])
+        np.multiply(Qc, entries_first(ws.Cu), out=B[:3])
         B[3] = 0
-        ws.A, ws.B = _entries_last(A), _entries_last(B)
+        ws.A, ws.B = entries_last(A), entries_last(B)
         ay_gain = k.qbar * k.S / (k.mass * k.g)
         jac = ws.jacobian
         if self.ay == "side_force":
             # ay = qS CY/(m g): the CY row of the coefficients, entry by entry
-            rows = OutputRows(
-                nb, nw, ws.npar, jac, c=tuple(ay_gain * _entries_first(ws.Cx)[0]),
-                cd=(0.0, 0.0, 0.0, 0.0), d=tuple(ay_gain * _entries_first(ws.Cu)[0]),
-                dc=tuple(ay_gain * _entries_first(ws.dCx)[0]) if jac else None,
-                dd=tuple(ay_gain * _entries_first(ws.dCu)[0]) if jac else None)
+            ws.rows = OutputRows(
+                c=tuple(ay_gain * entries_first(ws.Cx)[0]), cd=(0.0, 0.0, 0.0, 0.0),
+                d=tuple(ay_gain * entries_first(ws.Cu)[0]),
+                dc=tuple(ay_gain * entries_first(ws.dCx)[0]) if jac else None,
+                dd=tuple(ay_gain * entries_first(ws.dCu)[0]) if jac else None)
         else:
-            rows = OutputRows(
-                nb, nw, ws.npar, jac,
+            ws.rows = OutputRows(
                 c=(0.0, -k.U / k.g * math.sin(k.alpha0), k.U / k.g * math.cos(k.alpha0),
                    -math.cos(k.theta0)),
                 cd=(k.U / k.g, 0.0, 0.0, 0.0), d=None)
-        ws.output_rows = rows
         if jac:
             npar = ws.npar
             Qt = Qc[..., None]
             dA = np.empty((4, 4, nb, npar, nw), complex)
-            np.multiply(-Qt, _entries_first(ws.dCx), out=dA[:3])
+            np.multiply(-Qt, entries_first(ws.dCx), out=dA[:3])
             dA[3] = 0
             dB = np.empty((4, 2, nb, npar, nw), complex)
-            np.multiply(Qt, _entries_first(ws.dCu), out=dB[:3])
+            np.multiply(Qt, entries_first(ws.dCu), out=dB[:3])
             dB[3] = 0
-            ws.dA, ws.dB = _entries_last(dA), _entries_last(dB)
-
-    @property
-    def M(self) -> np.ndarray:
-        """Inertia-coupling matrix multiplying x' in the state equations."""
-        return self._M
-
-    def predict(self, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
-        """Frequency response H(j omega) from inputs [dr, da] to outputs z.
-
-        ``theta``: ``(n_free,)`` or ``(nb, n_free)``; returns ``(nw, 5, 2)`` or
-        ``(nb, nw, 5, 2)`` complex.
-        """
-        theta = np.asarray(theta, dtype=float)
-        ws = self.workspace(theta, omega)
-        H = _output_map(ws) @ BatchLU(ws.A).solve(ws.B) + ws.D
-        return H[0] if theta.ndim == 1 else H
-
-    def response(self, theta: np.ndarray, omega: np.ndarray, U: np.ndarray,
-                 delta_x: np.ndarray | None = None) -> np.ndarray:
-        """Output spectra of a finite record: ``Y = (C + s Cd) X + Cd Dx + D U``.
-
-        ``X = A^{-1} (B U - M Dx)`` with the boundary term ``Dx = x(T) e^{-jwT} - x(0)``
-        of a record that does not start and end at trim (spec section 6); ``U`` is
-        ``(nw, 2)``, ``delta_x`` ``(nw, 4)`` or None. Returns ``(nw, 5)`` or ``(nb, nw, 5)``.
-        """
-        theta = np.asarray(theta, dtype=float)
-        ws = self.workspace(theta, omega)
-        Y = _output_spectra(ws, self._M, U, delta_x)
-        return Y[0] if theta.ndim == 1 else Y
-
-    def eigenvalues(self, theta: np.ndarray | None = None) -> np.ndarray:
-        """Eigenvalues of the quasi-steady state matrix (unsteady terms at omega = 0)."""
-        theta = self.theta0 if theta is None else theta
-        ws = self.workspace(theta, np.zeros(1))
-        F = -ws.A[0, 0]  # A(0) = -F for s = 0
-        return np.linalg.eigvals(np.linalg.solve(self._M, F))
-
-
-def _component_major(cols: tuple[int, int], lead: tuple[int, ...]) -> np.ndarray:
-    """Zeros ``lead + cols`` stored entry by entry (each entry a contiguous block)."""
-    return _entries_last(np.zeros(cols + lead, complex))
-
-
-def _entries_last(buf: np.ndarray) -> np.ndarray:
-    """View of a component-major ``(rows, cols, *lead)`` array as ``(*lead, rows, cols)``."""
-    return buf.transpose(tuple(range(2, buf.ndim)) + (0, 1))
-
-
-def _entries_first(arr: np.ndarray) -> np.ndarray:
-    """View of a ``(*lead, rows, cols)`` array as ``(rows, cols, *lead)``."""
-    n = arr.ndim
-    return arr.transpose((n - 2, n - 1) + tuple(range(n - 2)))
-
-
-def _output_map(ws: Workspace) -> np.ndarray:
-    """C + s Cd: the output matrix acting on the state transform X."""
-    return ws.C + ws.s[None, :, None, None] * ws.Cd
-
-
-def _output_spectra(ws: Workspace, M: np.ndarray, U: np.ndarray,
-                    delta_x: np.ndarray | None) -> np.ndarray:
-    """Y = (C + s Cd) A^{-1} (B U - M Dx) + Cd Dx + D U, batched: (nb, nw, 5).
-
-    Entry by entry over (batch, frequency) blocks: one LU factorisation per matrix, and
-    the output rows from their known form unless a piece has built C, Cd or D.
-    """
-    U = np.asarray(U)
-    u = [U[..., j] for j in range(U.shape[-1])]
-    rhs = [_dot([ws.B[..., i, j] for j in range(len(u))], u) for i in range(4)]
-    dx = None
-    if delta_x is not None:
-        dx = [delta_x[..., j] for j in range(4)]
-        for i in range(4):
-            for j in range(4):
-                if M[i, j] != 0:
-                    rhs[i] = rhs[i] - (dx[j] if M[i, j] == 1 else M[i, j] * dx[j])
-    X = BatchLU(ws.A).solve_rows(rhs)
-    if ws.output_materialised or ws.output_rows is None:
-        Xm = np.stack(X, axis=-1)[..., None]
-        Y = _output_map(ws) @ Xm + ws.D @ U[..., None]
-        if delta_x is not None:
-            Y = Y + ws.Cd @ delta_x[..., None]
-        return Y[..., 0]
-    rows = ws.output_rows
-    ay = _dot(rows.c, X)
-    if any(rows.cd):
-        s = ws.s
-        xd = [s * X[j] if dx is None else s * X[j] + dx[j] for j in range(4)]
-        ay = ay + _dot(rows.cd, xd)
-    if rows.d is not None:
-        ay = ay + _dot(rows.d, u)
-    out = np.empty(np.broadcast_shapes(*(x.shape for x in X), np.shape(ay)) + (5,), complex)
-    for i in range(4):
-        out[..., i] = X[i]
-    out[..., 4] = ay
-    return out
-
-
-def _dot(coefficients, values):
-    """sum_j c_j v_j over component lists, skipping coefficients that are the number 0."""
-    total = None
-    for c, v in zip(coefficients, values):
-        if isinstance(c, float) and c == 0:
-            continue
-        total = c * v if total is None else total + c * v
-    return 0.0 if total is None else total
-
-
-class BatchLU:
-    """LU factorisation with partial pivoting of a batch of 4 x 4 complex matrices.
-
-    ``A`` is ``(..., 4, 4)``; the elimination runs entry by entry, vectorised over the
-    batch (walkers x frequencies): no Python loop over matrices, and one factorisation
-    serves the solve of the state and every sensitivity right-hand side. The pivot of each
-    column is the entry of largest ``|Re| + |Im|`` on or below the diagonal (LAPACK's
-    ``izamax`` choice), picked per matrix. An exactly singular matrix gives non-finite
-    solutions (no exception), so one bad walker does not abort a batch.
-    """
-
-    def __init__(self, A: np.ndarray):
-        A = np.asarray(A)
-        if A.shape[-2:] != (4, 4):
-            raise ModelError(f"BatchLU factorises 4 x 4 matrices, not {A.shape[-2:]}")
-        self.shape = A.shape[:-2]
-        a = [[A[..., i, j] for j in range(4)] for i in range(4)]
-        self._swaps: list[list[tuple[int, np.ndarray]]] = []
-        self._lower: list[list[np.ndarray]] = []
-        self._recip: list[np.ndarray] = []
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            for k in range(4):
-                self._swaps.append(self._pivot(a, k) if k < 3 else [])
-                d = 1.0 / a[k][k]
-                self._recip.append(d)
-                lower = []
-                for i in range(k + 1, 4):
-                    factor = a[i][k] * d
-                    lower.append(factor)
-                    a[i][k] = None          # eliminated: only the multiplier is kept
-                    for j in range(k + 1, 4):
-                        a[i][j] = a[i][j] - factor * a[k][j]
-                self._lower.append(lower)
-        self._upper = a
-
-    @staticmethod
-    def _pivot(a, k) -> list[tuple[int, np.ndarray]]:
-        """Swap rows k and r (r > k) where row r holds the column's largest entry."""
-        best = np.abs(a[k][k].real) + np.abs(a[k][k].imag)
-        choice = None
-        for r in range(k + 1, 4):
-            size = np.abs(a[r][k].real) + np.abs(a[r][k].imag)
-            larger = size > best
-            if larger.any():
-                best = np.where(larger, size, best)
-                choice = np.where(larger, r, k if choice is None else choice)
-        swaps = []
-        if choice is None:
-            return swaps
-        for r in range(k + 1, 4):
-            mask = choice == r
-            if mask.any():
-                swaps.append((r, mask))
-                for j in range(k, 4):
-                    top, other = a[k][j], a[r][j]
-                    a[k][j], a[r][j] = np.where(mask, other, top), np.where(mask, top, other)
-        return swaps
-
-    def solve_rows(self, rows: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """Solve for right-hand sides given as 4 component arrays.
-
-        Each component broadcasts against the batch shape from the right (extra leading
-        axes, e.g. one per parameter, are fine); returns the 4 components of x.
-        """
-        y = list(rows)
-        with np.errstate(invalid="ignore", over="ignore"):
-            for k in range(4):
-                for r, mask in self._swaps[k]:
-                    y[k], y[r] = np.where(mask, y[r], y[k]), np.where(mask, y[k], y[r])
-                for i, factor in zip(range(k + 1, 4), self._lower[k]):
-                    y[i] = y[i] - factor * y[k]
-            x: list = [None] * 4
-            for k in range(3, -1, -1):
-                acc = y[k]
-                for j in range(k + 1, 4):
-                    acc = acc - self._upper[k][j] * x[j]
-                x[k] = acc * self._recip[k]
-        return x
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        """Solve A x = b for ``b`` of shape ``(..., 4, k)`` (as ``np.linalg.solve``)."""
-        b = np.asarray(b)
-        if b.shape[-2] != 4:
-            raise ModelError(f"right-hand side has {b.shape[-2]} rows; expected 4")
-        # the batch axes of the factors line up with b's axes before the last two
-        rows = [b[..., i, :] for i in range(4)]
-        lu = self._expanded()
-        x = lu.solve_rows(rows)
-        return np.stack(x, axis=-2)
-
-    def _expanded(self) -> "BatchLU":
-        """The factors with a trailing axis, to broadcast against k right-hand sides."""
-        new = object.__new__(BatchLU)
-        new.shape = self.shape + (1,)
-        new._swaps = [[(r, m[..., None]) for r, m in step] for step in self._swaps]
-        new._lower = [[f[..., None] for f in step] for step in self._lower]
-        new._recip = [d[..., None] for d in self._recip]
-        new._upper = [[None if u is None else u[..., None] for u in row] for row in self._upper]
-        return new
-
-
-def batch_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.linalg.solve`` for batches of 4 x 4 complex systems, vectorised (see BatchLU)."""
-    return BatchLU(A).solve(b)
+            ws.dA, ws.dB = entries_last(dA), entries_last(dB)

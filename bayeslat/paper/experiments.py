@@ -21,7 +21,8 @@ import numpy as np
 from bayeslat.aircraft import load_aircraft
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
 from bayeslat.data.flightdata import FlightData
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import FitResult, equation_error_start, fit
 from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import add_noise, simulate_flight

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.names import OUTPUT_NAMES
 
 _UNITS = {"beta": "rad s", "p": "rad", "r": "rad", "phi": "rad s", "ay": "g s"}
 _TIME_UNITS = {"beta": "rad", "p": "rad/s", "r": "rad/s", "phi": "rad", "ay": "g"}

@@ -24,7 +24,7 @@ from io import BytesIO
 import numpy as np
 from IPython.display import Image, display
 
-from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.names import OUTPUT_NAMES
 from bayeslat.sim.simulate import add_noise, simulate_flight
 
 FAST = os.environ.get("BAYESLAT_FAST", "0") == "1"

@@ -78,7 +78,8 @@ az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
 
 # %%
 from bayeslat.data.flightdata import read_flight_data
-from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import equation_error_start, fit as mle_fit
 from bayeslat.model.lateral import LateralModel
 

@@ -1,0 +1,99 @@
+"""Named model parameters: values, free/fixed flags, bounds, and the free-vector map."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayeslat.errors import ModelError
+from bayeslat.names import DERIVATIVE_NAMES
+
+#: prior/optimiser bound on the magnitude of a stability or control derivative (1/rad)
+DERIVATIVE_BOUND = 5.0
+
+#: where each derivative sits: (matrix "x" or "u", coefficient row CY/Cl/Cn, column,
+#: whether it multiplies a rate and so carries b/(2U))
+DERIVATIVE_SLOTS: dict[str, tuple[str, int, int, bool]] = {}
+for _row, _c in enumerate(("Cy", "Cl", "Cn")):
+    for _col, (_suffix, _rate) in enumerate((("b", False), ("p", True), ("r", True))):
+        DERIVATIVE_SLOTS[_c + _suffix] = ("x", _row, _col, _rate)
+    for _col, _suffix in enumerate(("dr", "da")):
+        DERIVATIVE_SLOTS[_c + _suffix] = ("u", _row, _col, False)
+assert tuple(sorted(DERIVATIVE_SLOTS)) == tuple(sorted(DERIVATIVE_NAMES))
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A named model parameter: value (start or truth), free or fixed, bounds, unit."""
+
+    name: str
+    value: float
+    free: bool = True
+    lower: float = -math.inf
+    upper: float = math.inf
+    unit: str = "-"
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """All parameters of a model in order, with the free subset as a vector."""
+
+    parameters: tuple[Parameter, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def free_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters if p.free)
+
+    @property
+    def free_mask(self) -> np.ndarray:
+        return np.array([p.free for p in self.parameters], dtype=bool)
+
+    @property
+    def values(self) -> np.ndarray:
+        return np.array([p.value for p in self.parameters])
+
+    @property
+    def theta0(self) -> np.ndarray:
+        """The free parameters' current values as a vector."""
+        return self.values[self.free_mask]
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        free = [p for p in self.parameters if p.free]
+        return (np.array([p.lower for p in free]), np.array([p.upper for p in free]))
+
+    @property
+    def columns(self) -> np.ndarray:
+        """Per parameter, its index in the free vector (-1 when fixed)."""
+        mask = self.free_mask
+        return np.where(mask, np.cumsum(mask) - 1, -1)
+
+    def __getitem__(self, name: str) -> Parameter:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise ModelError(f"no parameter '{name}'; parameters are {', '.join(self.names)}")
+
+    def full(self, theta: np.ndarray) -> np.ndarray:
+        """Free vector(s) ``(..., n_free)`` -> all parameters ``(nb, n_all)``."""
+        theta = np.asarray(theta, dtype=float)
+        mask = self.free_mask
+        if theta.shape[-1] != mask.sum():
+            raise ModelError(
+                f"theta has {theta.shape[-1]} entries; the model has {mask.sum()} free "
+                f"parameters ({', '.join(self.free_names)})")
+        batch = theta.reshape(-1, theta.shape[-1])
+        out = np.broadcast_to(self.values, (batch.shape[0], mask.size)).copy()
+        out[:, mask] = batch
+        return out
+
+    def as_dict(self, theta: np.ndarray) -> dict[str, float]:
+        """One free vector -> {name: value} for all parameters."""
+        return dict(zip(self.names, self.full(theta)[0].tolist()))

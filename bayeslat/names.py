@@ -1,0 +1,38 @@
+"""The package's one vocabulary: channel names, model cases, noise and boundary forms.
+
+Every module and the command line take these names from here (the CLI builds its
+choices from these tuples), so a name is spelled once.
+
+Conventions: stability axes, x forward, y right, z down, small perturbations about level
+trim. States x = [beta, p, r, phi] (rad, rad/s, rad/s, rad); inputs u = [dr, da] (rad;
+positive da = left aileron trailing edge down, giving a positive rolling moment, so
+Clda > 0); outputs z = [beta, p, r, phi, ay] with ay in g.
+"""
+
+#: states of the lateral equations of motion
+STATE_NAMES = ("beta", "p", "r", "phi")
+#: control inputs: rudder, aileron
+INPUT_NAMES = ("dr", "da")
+#: measured outputs: the four states and the lateral acceleration (in g)
+OUTPUT_NAMES = ("beta", "p", "r", "phi", "ay")
+#: units of the outputs, as used in parameter names of output effects
+OUTPUT_UNITS = {"beta": "rad", "p": "rad_s", "r": "rad_s", "phi": "rad", "ay": "g"}
+
+#: stability and control derivatives, in canonical order (rates non-dimensionalised
+#: with b/(2U))
+DERIVATIVE_NAMES = (
+    "Cyb", "Cyp", "Cyr", "Cydr", "Cyda",
+    "Clb", "Clp", "Clr", "Cldr", "Clda",
+    "Cnb", "Cnp", "Cnr", "Cndr", "Cnda",
+)
+
+#: model cases: I = every unsteady term, II = time lags omitted, III = quasi-steady
+CASES = ("I", "II", "III")
+#: forms of the lateral-acceleration output
+AY_FORMS = ("side_force", "kinematic")
+#: forms of the output-noise spectral matrix S
+NOISE_FORMS = ("diagonal", "full", "sidpac")
+#: treatments of a record's boundary term x(T) e^{-j w T} - x(0)
+BOUNDARY_FORMS = ("auto", "none", "delta", "ends")
+#: noise treatments of the posterior
+POSTERIOR_NOISE = ("plugin", "marginal")
