@@ -1,4 +1,4 @@
-"""The ``bayeslat`` command line (interfaces.md).
+"""The ``bayeslat`` command line.
 
 Exit codes: 0 success, 2 bad input or refused overwrite (one line on stderr, no
 traceback), 1 internal error. Set ``BAYESLAT_DEBUG=1`` to see tracebacks.
@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from bayeslat.errors import BayeslatError
+from bayeslat.names import CASES, NOISE_FORMS, POSTERIOR_NOISE
 
 
 class _Parser(argparse.ArgumentParser):
@@ -58,7 +59,7 @@ def _add_data_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", type=Path, help="flight data (.csv, .nc or SIDPAC .mat)")
     p.add_argument("--aircraft", default=None,
                    help="built-in name or TOML path (default: from the data file's metadata)")
-    p.add_argument("--model", default="III", choices=("I", "II", "III"), help="model case")
+    p.add_argument("--model", default="III", choices=CASES, help="model case")
     p.add_argument("--band", nargs=2, type=float, metavar=("LO", "HI"), default=None,
                    help="frequency band in rad/s (default 0.1 10, or 0.628 9.425 for .mat)")
     p.add_argument("--step", type=_positive(float), default=None,
@@ -67,7 +68,7 @@ def _add_data_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--detrend", action=argparse.BooleanOptionalAction, default=None,
                    help="remove the line joining each channel's end samples (default: on "
                    "for .mat, off otherwise)")
-    p.add_argument("--noise", choices=("diagonal", "full", "sidpac"), default=None,
+    p.add_argument("--noise", choices=NOISE_FORMS, default=None,
                    help="noise covariance form (default: sidpac for .mat, reproducing "
                    "SIDPAC's fdoe weighting; diagonal otherwise)")
 
@@ -86,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--aircraft", default="navion-sweep30", help="built-in name or TOML path")
     p.add_argument("--input", default="paper", dest="input_form",
                    help="input form (bayeslat list inputs)")
-    p.add_argument("--case", default="I", choices=("I", "II", "III"),
+    p.add_argument("--case", default="I", choices=CASES,
                    help="aerodynamic model generating the data (I = all unsteady terms)")
     p.add_argument("--noise", type=_fraction, default=0.0,
                    help="Gaussian noise std as a fraction of each channel's RMS")
@@ -115,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_positive(int), default=5000, help="steps per walker")
     p.add_argument("--burn", type=int, default=None, help="steps discarded (default steps/5)")
     p.add_argument("--seed", type=int, default=0, help="sampler seed (same seed, same chain)")
-    p.add_argument("--posterior-noise", choices=("plugin", "marginal"), default="plugin",
+    p.add_argument("--posterior-noise", choices=POSTERIOR_NOISE, default="plugin",
                    help="noise covariance fixed at the MLE's, or marginalised (Jeffreys)")
     p.add_argument("--progress", action="store_true", help="progress bar on stderr")
     p.add_argument("--checkpoint", type=Path, default=None,

@@ -36,3 +36,9 @@ NOISE_FORMS = ("diagonal", "full", "sidpac")
 BOUNDARY_FORMS = ("auto", "none", "delta", "ends")
 #: noise treatments of the posterior
 POSTERIOR_NOISE = ("plugin", "marginal")
+
+#: unmeasured disturbance inputs of the process-noise model: atmospheric gusts enter the
+#: aerodynamic sideslip, roll rate or yaw rate (the vane reads beta + beta_gust; gyros
+#: read inertial rates); process noise enters the roll or yaw equation as an angular
+#: acceleration (rad/s^2)
+DISTURBANCES = ("beta_gust", "p_gust", "r_gust", "p_process", "r_process")

@@ -49,8 +49,8 @@ from bayeslat.model.linalg import entries_first, entries_last
 from bayeslat.model.memo import BoundedCache, grid_key
 from bayeslat.model.parameters import ParameterSet
 from bayeslat.model.pieces import TAIL_KEYS, FinBuildup, LinearDerivatives, Piece, UnsteadyTerm
-from bayeslat.model.workspace import OutputRows, Workspace, output_spectra
-from bayeslat.names import AY_FORMS, CASES, DERIVATIVE_NAMES
+from bayeslat.model.workspace import OutputRows, Solver, Workspace
+from bayeslat.names import AY_FORMS, CASES, DERIVATIVE_NAMES, DISTURBANCES
 
 
 @dataclass(frozen=True)
@@ -244,20 +244,50 @@ class LateralModel:
         dY : ``(..., nw, 5, n_free)`` (with ``jacobian``), dY/dtheta
         dY_ddx : ``(..., nw, 5, 4)`` (with ``jacobian``), dY/dDx (Y is linear in Dx)
         """
+        out = self.response_and_disturbances(theta, omega, U, dx, duration=duration,
+                                             jacobian=jacobian)
+        return out[:3] if jacobian else out[0]
+
+    def response_and_disturbances(self, theta: np.ndarray, omega: np.ndarray, U: np.ndarray,
+                                  dx: np.ndarray | None = None, disturbances: Sequence[str] = (),
+                                  *, duration: float | None = None, jacobian: bool = False):
+        """``response`` and the transfer G from unmeasured disturbances to the outputs.
+
+        ``disturbances`` name entries of :data:`bayeslat.names.DISTURBANCES`; G is
+        ``(..., nw, 5, n_dist)`` (the outputs per unit disturbance spectrum) and, with
+        ``jacobian``, dG ``(..., nw, 5, n_dist, n_free)``. One factorisation serves both.
+        Returns ``(Y, dY, dY_ddx, G, dG)`` (the derivative entries None without
+        ``jacobian``).
+        """
         theta = np.asarray(theta, dtype=float)
         omega = np.asarray(omega, dtype=float)
-        ws, full = self._workspace(theta, omega, jacobian)
+        ws, full = self._workspace(theta, omega, jacobian, tuple(disturbances))
         if dx is not None:
             dx = np.broadcast_to(dx, (ws.nb, omega.size, 4))
-        out = output_spectra(ws, self.M, U, dx, jacobian)
-        Y, dY = (out[0], out[1]) if jacobian else (out, None)
+        solver = Solver(ws, self.M)
+        out = solver.outputs(U, dx, jacobian)
+        Y, dY, dYx = out if jacobian else (out, None, None)
         columns = self.parameter_set.columns
         for piece, sl in zip(self.pieces, self._slices):
             if piece.stage == "output":
                 piece.add_output(Y, dY, full[:, sl], columns[sl], omega, duration)
+        G = dG = None
+        if disturbances:
+            nd = len(disturbances)
+            parts = []
+            for k in range(nd):
+                e = np.zeros((omega.size, 2 + nd))
+                e[:, 2 + k] = 1.0
+                parts.append(solver.outputs(e, None, jacobian))
+            if jacobian:
+                G = np.stack([p[0] for p in parts], axis=-1)
+                dG = np.stack([p[1] for p in parts], axis=-2)
+            else:
+                G = np.stack(parts, axis=-1)
+        result = (Y, dY, dYx, G, dG)
         if theta.ndim == 1:
-            out = tuple(o[0] for o in out) if jacobian else out[0]
-        return out
+            result = tuple(None if r is None else r[0] for r in result)
+        return result
 
     def predict(self, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """Frequency response H(j omega) from inputs [dr, da] to outputs z: ``response``
@@ -288,18 +318,39 @@ class LateralModel:
         return np.linalg.eigvals(np.linalg.solve(self.M, F))
 
     # ----- evaluation
-    def _workspace(self, theta: np.ndarray, omega: np.ndarray, jacobian: bool):
-        """Evaluate the aero and system pieces: A, B, C, Cd, D (and tangents)."""
+    def _workspace(self, theta: np.ndarray, omega: np.ndarray, jacobian: bool,
+                   disturbances: tuple[str, ...] = ()):
+        """Evaluate the aero and system pieces: A, B, C, Cd, D (and tangents).
+
+        Disturbances become further input columns after [dr, da]: a gust in beta, p or r
+        is that state's aerodynamic column of Cx (it changes the air-relative motion);
+        process noise on the p or r equation a unit angular acceleration.
+        """
         if omega.ndim != 1:
             raise ModelError("omega must be a one-dimensional array of frequencies in rad/s")
+        unknown = [d for d in disturbances if d not in DISTURBANCES]
+        if unknown:
+            raise ModelError(f"unknown disturbance(s) {unknown}; expected some of "
+                             f"{', '.join(DISTURBANCES)}")
         full = self.parameter_set.full(theta)
         columns = self.parameter_set.columns
-        ws = Workspace(omega, full.shape[0], int(self.parameter_set.free_mask.sum()), jacobian)
+        ws = Workspace(omega, full.shape[0], int(self.parameter_set.free_mask.sum()), jacobian,
+                       n_inputs=2 + len(disturbances))
         staged = list(zip(self.pieces, self._slices))
         for piece, sl in staged:
             if piece.stage == "aero":
                 piece.apply(ws, full[:, sl], columns[sl], self)
-        self._rigid_body(ws)
+        for k, name in enumerate(disturbances):
+            col = 2 + k
+            state, kind = name.split("_")
+            row_or_col = ("beta", "p", "r").index(state)
+            if kind == "gust":
+                ws.Cu[:, :, :, col] = ws.Cx[:, :, :, row_or_col]
+                if jacobian:
+                    ws.dCu[:, :, :, :, col] = ws.dCx[:, :, :, :, row_or_col]
+            else:
+                ws.Cu[:, :, row_or_col, col] = 1.0 / self.Q[row_or_col]
+        self._rigid_body(ws, disturbances)
         if any(piece.stage == "system" for piece in self.pieces):
             ws.dense_outputs()          # system pieces change C, Cd, D entry by entry
         for piece, sl in staged:
@@ -316,40 +367,46 @@ class LateralModel:
 
         return self._grid_cache.get_or_compute(grid_key(omega), compute)
 
-    def _rigid_body(self, ws: Workspace) -> None:
+    def _rigid_body(self, ws: Workspace, disturbances: tuple[str, ...] = ()) -> None:
         k = self.constants
         nb, nw = ws.Cx.shape[:2]
+        nu = ws.n_inputs
         Qc = self.Q[:, None, None, None]
         A0 = self._grid_matrix(ws.omega)[:, :, None, :]                # (4, 4, 1, nw)
         A = np.empty((4, 4, nb, nw), complex)
         np.multiply(-Qc, entries_first(ws.Cx), out=A[:3])
         A[:3] += A0[:3]
         A[3] = A0[3]
-        B = np.empty((4, 2, nb, nw), complex)
+        B = np.empty((4, nu, nb, nw), complex)
         np.multiply(Qc, entries_first(ws.Cu), out=B[:3])
         B[3] = 0
         ws.A, ws.B = entries_last(A), entries_last(B)
         ay_gain = k.qbar * k.S / (k.mass * k.g)
         jac = ws.jacobian
+        d = [[0.0] * nu for _ in range(5)]
+        dd = [[0.0] * nu for _ in range(5)] if jac else None
+        if "beta_gust" in disturbances:
+            d[0][2 + disturbances.index("beta_gust")] = 1.0     # the vane reads beta + beta_g
         if self.ay == "side_force":
             # ay = qS CY/(m g): the CY row of the coefficients, entry by entry
+            d[4] = list(ay_gain * entries_first(ws.Cu)[0])
+            if jac:
+                dd[4] = list(ay_gain * entries_first(ws.dCu)[0])
             ws.rows = OutputRows(
-                c=tuple(ay_gain * entries_first(ws.Cx)[0]), cd=(0.0, 0.0, 0.0, 0.0),
-                d=tuple(ay_gain * entries_first(ws.Cu)[0]),
-                dc=tuple(ay_gain * entries_first(ws.dCx)[0]) if jac else None,
-                dd=tuple(ay_gain * entries_first(ws.dCu)[0]) if jac else None)
+                c=tuple(ay_gain * entries_first(ws.Cx)[0]), cd=(0.0, 0.0, 0.0, 0.0), d=d,
+                dc=tuple(ay_gain * entries_first(ws.dCx)[0]) if jac else None, dd=dd)
         else:
             ws.rows = OutputRows(
                 c=(0.0, -k.U / k.g * math.sin(k.alpha0), k.U / k.g * math.cos(k.alpha0),
                    -math.cos(k.theta0)),
-                cd=(k.U / k.g, 0.0, 0.0, 0.0), d=None)
+                cd=(k.U / k.g, 0.0, 0.0, 0.0), d=d, dd=dd)
         if jac:
             npar = ws.npar
             Qt = Qc[..., None]
             dA = np.empty((4, 4, nb, npar, nw), complex)
             np.multiply(-Qt, entries_first(ws.dCx), out=dA[:3])
             dA[3] = 0
-            dB = np.empty((4, 2, nb, npar, nw), complex)
+            dB = np.empty((4, nu, nb, npar, nw), complex)
             np.multiply(Qt, entries_first(ws.dCu), out=dB[:3])
             dB[3] = 0
             ws.dA, ws.dB = entries_last(dA), entries_last(dB)

@@ -173,7 +173,7 @@ class LinearDerivatives(Piece):
                     out[columns[i], row, col] += rate if is_rate else 1.0
             return out
 
-        return self._tangent_cache.get_or_compute((matrix, rate, columns, npar), compute)
+        return self._tangent_cache.get_or_compute((matrix, rate, columns, npar, shape), compute)
 
     def prepare_simulation(self, setup, values):
         for d, v in zip(self.derivatives, values):

@@ -11,7 +11,7 @@ The output matrices have a known form until a system piece changes them: rows 0-
 the identity (beta, p, r, phi measured), and the ay row (:class:`OutputRows`). They are
 built as dense arrays only when a piece asks for them (:meth:`Workspace.dense_outputs`).
 
-:func:`output_spectra` turns a workspace into the output spectra of a finite record,
+:class:`Solver` turns a workspace into the output spectra of a finite record,
 
     Y = (C + s Cd) X + Cd Dx + D U,   X = A^{-1} (B U - M Dx),
 
@@ -31,29 +31,35 @@ from bayeslat.model.linalg import BatchLU, combine, component_major, entries_las
 
 @dataclass
 class OutputRows:
-    """The ay row of the rigid-body output equation before any system piece.
+    """The output equation's known form before any system piece.
 
-    ``c`` (4 entries, arrays ``(nb, nw)`` or numbers), ``cd`` (4 numbers), ``d`` (2 arrays
-    or None); tangents ``dc``, ``dd`` (arrays ``(nb, npar, nw)``, or None).
+    ``c``, ``cd``: the ay row of C and Cd (4 entries, arrays ``(nb, nw)`` or numbers);
+    ``d``: all five rows of D (``n_inputs`` entries each, numbers or arrays); tangents
+    ``dc`` (4 arrays ``(nb, npar, nw)``, or None) and ``dd`` (rows like ``d``, or None).
     """
 
     c: tuple
     cd: tuple
-    d: tuple | None
+    d: list
     dc: tuple | None = None
-    dd: tuple | None = None
+    dd: list | None = None
 
 
 class Workspace:
-    """Arrays one model evaluation builds, with their tangents (see the module docstring)."""
+    """Arrays one model evaluation builds, with their tangents (see the module docstring).
 
-    def __init__(self, omega: np.ndarray, nb: int, npar: int, jacobian: bool):
+    ``n_inputs`` counts the control inputs and any disturbance inputs after them.
+    """
+
+    def __init__(self, omega: np.ndarray, nb: int, npar: int, jacobian: bool,
+                 n_inputs: int = 2):
         self.omega, self.s, self.nb, self.npar = omega, 1j * omega, nb, npar
+        self.n_inputs = n_inputs
         nw = omega.size
         self.Cx = component_major((3, 4), (nb, nw))
-        self.Cu = component_major((3, 2), (nb, nw))
+        self.Cu = component_major((3, n_inputs), (nb, nw))
         self.dCx = component_major((3, 4), (nb, npar, nw)) if jacobian else None
-        self.dCu = component_major((3, 2), (nb, npar, nw)) if jacobian else None
+        self.dCu = component_major((3, n_inputs), (nb, npar, nw)) if jacobian else None
         self.A = self.B = self.dA = self.dB = None
         self.rows: OutputRows | None = None
         self.C = self.Cd = self.D = None
@@ -68,18 +74,18 @@ class Workspace:
         if self.C is not None:
             return self
         lead, tlead = (self.nb, self.omega.size), (self.nb, self.npar, self.omega.size)
-        r = self.rows
-        for name, cols, row, tangent in (("C", 4, r.c, False), ("Cd", 4, r.cd, False),
-                                         ("D", 2, r.d, False), ("dC", 4, r.dc, True),
-                                         ("dCd", 4, None, True), ("dD", 2, r.dd, True)):
+        r, nu = self.rows, self.n_inputs
+        for name, cols, table, tangent in (
+                ("C", 4, _c_table(r.c), False), ("Cd", 4, _row4(r.cd), False),
+                ("D", nu, r.d, False), ("dC", 4, _row4(r.dc or [0.0] * 4), True),
+                ("dCd", 4, _row4([0.0] * 4), True), ("dD", nu, r.dd, True)):
             if tangent and not self.jacobian:
                 continue
             buf = np.zeros((5, cols) + (tlead if tangent else lead), complex)
-            if name == "C":
-                for i in range(4):
-                    buf[i, i] = 1.0
-            for j, entry in enumerate(row or ()):
-                buf[4, j] = entry
+            for i, row in enumerate(table or ()):
+                for j, entry in enumerate(row):
+                    if not _is_zero(entry):
+                        buf[i, j] = entry
             setattr(self, name, entries_last(buf))
         return self
 
@@ -91,86 +97,105 @@ class Workspace:
         """
         if self.C is None:
             r = self.rows
-            C = [[1.0 if i == j else 0.0 for j in range(4)] for i in range(4)] + [list(r.c)]
-            Cd = [[0.0] * 4 for _ in range(4)] + [list(r.cd)]
-            D = [[0.0] * 2 for _ in range(4)] + [list(r.d) if r.d is not None else [0.0, 0.0]]
+            values = (_c_table(r.c), _row4(r.cd), r.d)
             tangents = None
             if self.jacobian:
-                dc = [e.swapaxes(0, 1) for e in r.dc] if r.dc is not None else [0.0] * 4
-                dd = [e.swapaxes(0, 1) for e in r.dd] if r.dd is not None else [0.0] * 2
-                tangents = ([[0.0] * 4 for _ in range(4)] + [dc],
-                            [[0.0] * 4 for _ in range(5)],
-                            [[0.0] * 2 for _ in range(4)] + [dd])
-            return (C, Cd, D), tangents
+                swap = _swapped
+                tangents = (_row4([swap(e) for e in r.dc] if r.dc is not None else [0.0] * 4),
+                            _row4([0.0] * 4),
+                            [[swap(e) for e in row] for row in r.dd])
+            return values, tangents
 
         def table(arr, cols, tangent=False):
             return [[arr[..., i, j].swapaxes(0, 1) if tangent else arr[..., i, j]
                      for j in range(cols)] for i in range(5)]
 
-        values = (table(self.C, 4), table(self.Cd, 4), table(self.D, 2))
+        nu = self.n_inputs
+        values = (table(self.C, 4), table(self.Cd, 4), table(self.D, nu))
         tangents = ((table(self.dC, 4, True), table(self.dCd, 4, True),
-                     table(self.dD, 2, True)) if self.jacobian else None)
+                     table(self.dD, nu, True)) if self.jacobian else None)
         return values, tangents
+
+
+def _swapped(entry):
+    return entry if isinstance(entry, float) else entry.swapaxes(0, 1)
+
+
+def _c_table(row4) -> list:
+    """C: the identity on the states, then the ay row."""
+    return [[1.0 if i == j else 0.0 for j in range(4)] for i in range(4)] + [list(row4)]
+
+
+def _row4(row4) -> list:
+    """A 5 x 4 table that is zero but for its ay row."""
+    return [[0.0] * 4 for _ in range(4)] + [list(row4)]
 
 
 def _is_zero(entry) -> bool:
     return isinstance(entry, float) and entry == 0
 
 
-def output_spectra(ws: Workspace, M: np.ndarray, U: np.ndarray, dx: np.ndarray | None,
-                   jacobian: bool = False):
-    """Y (and its sensitivities) of the workspace's model for input spectra ``U``.
+class Solver:
+    """One LU factorisation of a workspace's A serving every right-hand side.
 
-    ``U`` is ``(nw, n_inputs)``; ``dx`` the boundary term ``(nb, nw, 4)`` or None.
-    Returns ``Y`` ``(nb, nw, 5)``; with ``jacobian`` also ``dY`` ``(nb, nw, 5, npar)`` and
-    the boundary transfer ``dY/dDx`` ``(nb, nw, 5, 4)``. Entry by entry over (batch,
-    frequency) blocks: one LU factorisation serves every right-hand side.
+    :meth:`outputs` gives, for input spectra ``U`` ``(nw, n)`` (zero-padded to the
+    workspace's inputs) and a boundary term ``dx`` ``(nb, nw, 4)`` or None,
+    ``Y = (C + s Cd) X + Cd Dx + D U`` ``(nb, nw, 5)``; with ``jacobian`` also ``dY``
+    ``(nb, nw, 5, npar)`` and the boundary transfer ``dY/dDx`` ``(nb, nw, 5, 4)``.
+    Entry by entry over (batch, frequency) blocks.
     """
-    U = np.asarray(U)
-    nu = U.shape[-1]
-    u = [U[..., j] for j in range(nu)]
-    rhs = [combine([ws.B[..., i, j] for j in range(nu)], u) for i in range(4)]
-    dxl = None
-    if dx is not None:
-        dxl = [dx[..., j] for j in range(4)]
-        rhs = [rhs[i] - combine([float(m) for m in M[i]], dxl) for i in range(4)]
-    lu = BatchLU(ws.A)
-    X = lu.solve_rows(rhs)
-    (C, Cd, D), tangents = ws.output_entries()
-    has_cd = any(not _is_zero(e) for row in Cd for e in row)
-    s = ws.s
-    xd = None
-    if has_cd:
-        xd = [s * X[j] if dxl is None else s * X[j] + dxl[j] for j in range(4)]
-    shape = (ws.nb, ws.omega.size)
-    Y = np.empty(shape + (5,), complex)
-    for i in range(5):
-        Y[..., i] = _output_row(C[i], Cd[i] if has_cd else None, D[i], X, xd, u)
-    if not jacobian:
-        return Y
-    dC, dCd, dD = tangents
-    sens = [combine([ws.dB[..., i, j].swapaxes(0, 1) for j in range(nu)], u)
-            - combine([ws.dA[..., i, j].swapaxes(0, 1) for j in range(4)], X)
-            for i in range(4)]                                        # 4 x (npar, nb, nw)
-    dX = lu.solve_rows(sens)
-    dxd = [s * dX[j] for j in range(4)] if has_cd else None
-    xd_all = xd if xd is not None else [s * X[j] if dxl is None else s * X[j] + dxl[j]
-                                        for j in range(4)]
-    dY = np.empty((ws.npar,) + shape + (5,), complex)
-    for i in range(5):
-        row = _output_row(C[i], Cd[i] if has_cd else None, None, dX, dxd, None)
-        row = row + combine(dC[i], X) + combine(dD[i], u)
-        if any(not _is_zero(e) for e in dCd[i]):
-            row = row + combine(dCd[i], xd_all)
-        dY[..., i] = row
-    # boundary transfer: unit Dx_k, k on the leading axis
-    unit = [np.eye(4)[:, j].astype(complex)[:, None, None] for j in range(4)]
-    dXx = lu.solve_rows([-combine([float(m) for m in M[i]], unit) for i in range(4)])
-    dxxd = [s * dXx[j] + unit[j] for j in range(4)] if has_cd else None
-    dYx = np.empty((4,) + shape + (5,), complex)
-    for i in range(5):
-        dYx[..., i] = _output_row(C[i], Cd[i] if has_cd else None, None, dXx, dxxd, None)
-    return Y, np.moveaxis(dY, 0, -1), np.moveaxis(dYx, 0, -1)
+
+    def __init__(self, ws: Workspace, M: np.ndarray):
+        self.ws, self.M = ws, [[float(m) for m in row] for row in M]
+        self.lu = BatchLU(ws.A)
+        self.entries, self.tangents = ws.output_entries()
+        self.has_cd = any(not _is_zero(e) for row in self.entries[1] for e in row)
+
+    def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
+        ws, lu, M = self.ws, self.lu, self.M
+        (C, Cd, D), has_cd = self.entries, self.has_cd
+        U = np.asarray(U)
+        nu = U.shape[-1]
+        u = [U[..., j] for j in range(nu)]
+        rhs = [combine([ws.B[..., i, j] for j in range(nu)], u) for i in range(4)]
+        dxl = None
+        if dx is not None:
+            dxl = [dx[..., j] for j in range(4)]
+            rhs = [rhs[i] - combine(M[i], dxl) for i in range(4)]
+        X = lu.solve_rows(rhs)
+        s = ws.s
+        xd = None
+        if has_cd:
+            xd = [s * X[j] if dxl is None else s * X[j] + dxl[j] for j in range(4)]
+        shape = (ws.nb, ws.omega.size)
+        Y = np.empty(shape + (5,), complex)
+        for i in range(5):
+            Y[..., i] = _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u)
+        if not jacobian:
+            return Y
+        dC, dCd, dD = self.tangents
+        sens = [combine([ws.dB[..., i, j].swapaxes(0, 1) for j in range(nu)], u)
+                - combine([ws.dA[..., i, j].swapaxes(0, 1) for j in range(4)], X)
+                for i in range(4)]                                    # 4 x (npar, nb, nw)
+        dX = lu.solve_rows(sens)
+        dxd = [s * dX[j] for j in range(4)] if has_cd else None
+        xd_all = xd if xd is not None else [s * X[j] if dxl is None else s * X[j] + dxl[j]
+                                            for j in range(4)]
+        dY = np.empty((ws.npar,) + shape + (5,), complex)
+        for i in range(5):
+            row = _output_row(C[i], Cd[i] if has_cd else None, None, dX, dxd, None)
+            row = row + combine(dC[i], X) + combine(dD[i][:nu], u)
+            if any(not _is_zero(e) for e in dCd[i]):
+                row = row + combine(dCd[i], xd_all)
+            dY[..., i] = row
+        # boundary transfer: unit Dx_k, k on the leading axis
+        unit = [np.eye(4)[:, j].astype(complex)[:, None, None] for j in range(4)]
+        dXx = lu.solve_rows([-combine(M[i], unit) for i in range(4)])
+        dxxd = [s * dXx[j] + unit[j] for j in range(4)] if has_cd else None
+        dYx = np.empty((4,) + shape + (5,), complex)
+        for i in range(5):
+            dYx[..., i] = _output_row(C[i], Cd[i] if has_cd else None, None, dXx, dxxd, None)
+        return Y, np.moveaxis(dY, 0, -1), np.moveaxis(dYx, 0, -1)
 
 
 def _output_row(c, cd, d, X, xd, u):
