@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bayeslat.inference.grid_bounds import grid_factors
 from bayeslat.inference.likelihood import Likelihood, information, score
 from bayeslat.names import OUTPUT_NAMES
 
@@ -46,6 +47,15 @@ class FitResult:
     warnings: tuple[str, ...] = ()
     crb_coloured: np.ndarray | None = None
     information: dict = field(default_factory=dict)
+    #: the bound the package recommends for each parameter: the white-noise or
+    #: process-noise bound, corrected for the correlation of bins on the grid
+    recommended: np.ndarray | None = None
+    #: how ``recommended`` was formed (a sentence for the reports)
+    bound_method: str = "Cramer-Rao bound (white noise, bins independent)"
+    #: the process-noise model as FIT.json reports it (None: white noise)
+    noise_model: dict | None = None
+    #: the fitted noise model the posterior reuses (a NoiseState, or None)
+    noise_state: object = None
 
     @property
     def model_values(self) -> np.ndarray:
@@ -55,19 +65,29 @@ class FitResult:
         return float(self.values[self.names.index(name)])
 
     def bound(self, name: str) -> float:
+        """The white-noise Cramer-Rao bound of ``name``."""
         return float(self.crb[self.names.index(name)])
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """The recommended bound of every free parameter (``crb`` if none was formed)."""
+        return self.crb if self.recommended is None else self.recommended
+
+    def recommended_bound(self, name: str) -> float:
+        """The recommended bound of ``name`` (see ``recommended``)."""
+        return float(self.bounds[self.names.index(name)])
 
     def as_dict(self) -> dict[str, dict]:
         """{name: {value, crb, fixed}} for free and fixed parameters alike."""
         out = {}
         for i, n in enumerate(self.names):
             entry = {"value": float(self.values[i]), "crb": _finite_or_none(self.crb[i]),
-                     "fixed": False}
+                     "bound": _finite_or_none(self.bounds[i]), "fixed": False}
             if self.crb_coloured is not None:
                 entry["crb_coloured"] = _finite_or_none(self.crb_coloured[i])
             out[n] = entry
         for n, v in self.fixed.items():
-            out[n] = {"value": float(v), "crb": None, "fixed": True}
+            out[n] = {"value": float(v), "crb": None, "bound": None, "fixed": True}
         return out
 
 
@@ -146,13 +166,8 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         cov_c = _coloured_covariance(J, v, Sinv, cov, max_lag)
         crb_col = np.sqrt(np.clip(np.diag(cov_c), 0, None))
         crb_col[~np.isfinite(crb)] = np.nan
-    spacing = np.min(np.diff(L.data.omega)) if L.data.m > 1 else np.inf
-    natural = 2 * math.pi / L.data.duration
-    if spacing < 0.99 * natural:
-        warnings.append(
-            f"frequency spacing {spacing:.4g} rad/s is finer than 2 pi/T = {natural:.4g} rad/s: "
-            "neighbouring Fourier values are correlated, so the bounds are optimistic by "
-            f"about sqrt(2 pi/(T d_omega)) = {math.sqrt(natural / spacing):.2f}")
+    recommended, method = grid_corrected(crb, J, np.broadcast_to(S, (L.data.m,) + S.shape),
+                                         L.data, "Cramer-Rao bound (white noise)")
     at_bound = [n for n, x, a, b in zip(L.names, theta, lo, hi) if x <= a or x >= b]
     if at_bound:
         warnings.append(f"estimate at its bound: {', '.join(at_bound)}")
@@ -163,7 +178,23 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         names=L.names, values=theta, crb=crb, covariance=cov, correlation=corr,
         noise_covariance=S, converged=converged, iterations=it, cost=cost,
         log_likelihood=ll, n_model=L.n_model, fixed=fixed, warnings=tuple(warnings),
-        crb_coloured=crb_col, information={"fisher": F})
+        crb_coloured=crb_col, information={"fisher": F}, recommended=recommended,
+        bound_method=method)
+
+
+def grid_corrected(bound: np.ndarray, J: np.ndarray, S: np.ndarray, data,
+                   method: str) -> tuple[np.ndarray, str]:
+    """``bound`` times the sandwich factor of the grid's bin correlation (1 on the natural
+    grid), and the sentence that says how it was formed."""
+    spacing = np.min(np.diff(data.omega)) if data.m > 1 else np.inf
+    natural = 2 * math.pi / data.duration
+    if spacing >= 0.99 * natural:
+        return bound, method + ", natural grid 2 pi k/T (bins independent)"
+    factors = grid_factors(J, S, data.omega, data.duration, np.isfinite(bound))
+    return bound * factors, (
+        method + f", corrected for the correlation of bins on the {spacing:.4g} rad/s grid "
+        f"(finer than 2 pi/T = {natural:.4g} rad/s; sandwich factors "
+        f"{np.min(factors):.2f}-{np.max(factors):.2f})")
 
 
 def _lm_fixed_noise(L, theta, v, J, S, lo, hi, max_steps, rtol, step_tol, state):

@@ -1,0 +1,69 @@
+"""Bounds that hold on any frequency grid: the bins' correlation in a sandwich covariance.
+
+The finite Fourier transform of a stationary residual over a record of length T has, at
+two frequencies of the grid,
+
+    Cov(V(w_a), V(w_b)) ~ S((w_a + w_b)/2) K(w_a - w_b),   E[V(w_a) V(w_b)] ~ S K(w_a + w_b),
+    K(d) = (1/T) int_0^T e^{-j d t} dt = e^{-j d T/2} sinc(d T/2),
+
+(S the spectral matrix in the transform's units, slowly varying over 2 pi/T; the second
+form, the pseudo-covariance, matters only near zero frequency). On the natural grid
+w_k = 2 pi k/T, K vanishes between distinct bins and the Whittle weighting is efficient;
+on a finer ("zoom") grid neighbouring bins are correlated, so the estimator that weights
+them as independent has the sandwich covariance A^-1 B A^-1 with
+
+    A = 2 Re sum_k J_k^H W_k J_k,   B = Var(score) = sum_kl of the bins' covariances,
+
+W_k = S_k^-1 its weights. Here S((w_a + w_b)/2) is taken as (S_a + S_b)/2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def bin_kernel(omega_a: np.ndarray, omega_b: np.ndarray, duration: float) -> np.ndarray:
+    """K(w_a - w_b) of the module docstring, (na, nb) complex; K(0) = 1."""
+    d = omega_a[:, None] - omega_b[None, :]
+    x = 0.5 * d * duration
+    return np.exp(-1j * x) * np.sinc(x / np.pi)
+
+
+def score_covariance(J: np.ndarray, S: np.ndarray, omega: np.ndarray,
+                     duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the module docstring for sensitivities J (m, 5, P), spectra S (m, 5, 5)."""
+    Sinv = np.linalg.inv(S)
+    a = np.einsum("kij,kjp->kip", Sinv, J)                 # W_k J_k
+    b = np.einsum("kij,kjp->kip", S, a)                    # S_k W_k J_k (= J_k)
+    A = 2 * np.real(np.einsum("kip,kiq->pq", J.conj(), a, optimize=True))
+    K = bin_kernel(omega, omega, duration)
+    Kp = bin_kernel(omega, -omega, duration)               # K(w_a + w_b)
+    m, n_out, P = J.shape
+    af, bf = a.reshape(m, -1), b.reshape(m, -1)
+    Ka, Kb = (K @ af).reshape(m, n_out, P), (K @ bf).reshape(m, n_out, P)
+    Kpa, Kpb = (Kp @ af.conj()).reshape(m, n_out, P), (Kp @ bf.conj()).reshape(m, n_out, P)
+    B = np.real(np.einsum("kip,kiq->pq", b.conj(), Ka) + np.einsum("kip,kiq->pq", a.conj(), Kb)
+                + np.einsum("kip,kiq->pq", b.conj(), Kpa)
+                + np.einsum("kip,kiq->pq", a.conj(), Kpb))
+    return A, B
+
+
+def grid_factors(J: np.ndarray, S: np.ndarray, omega: np.ndarray, duration: float,
+                 informative: np.ndarray | None = None) -> np.ndarray:
+    """Per parameter: sandwich sd / independent-bins sd (1 on the natural grid, white noise).
+
+    ``informative`` (P,) leaves out parameters without information (factor 1 there).
+    """
+    P = J.shape[-1]
+    keep = np.ones(P, bool) if informative is None else np.asarray(informative, bool)
+    out = np.ones(P)
+    if not keep.any():
+        return out
+    A, B = score_covariance(J[..., keep], S, omega, duration)
+    Ainv = np.linalg.pinv(A)
+    sandwich = np.diag(Ainv @ B @ Ainv)
+    plain = np.diag(Ainv)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.sqrt(np.clip(sandwich, 0, None) / plain)
+    out[keep] = np.where(np.isfinite(ratio), ratio, 1.0)
+    return out

@@ -1,0 +1,241 @@
+"""Process noise in the frequency-domain likelihood: turbulence the model can carry.
+
+Unmeasured disturbances d_c (a gust in the aerodynamic sideslip, roll or yaw rate;
+process noise on the roll or yaw equation; :data:`bayeslat.names.DISTURBANCES`) reach
+the outputs through the model's own transfer G_c(omega) (:meth:`LateralModel.
+response_and_disturbances`), so the residual of an output-error fit is the sum of white
+measurement noise and coloured, correlated-across-outputs disturbance responses. Its
+spectral covariance per frequency is
+
+    S(omega_k) = R + T sum_c Phi_c(omega_k) g_kc g_kc^H,   g_kc = G_c(omega_k),
+
+with R = diag(R_i) the measurement noise (in the transform's units, E|V|^2 for white
+noise), T the record length (E|V(omega)|^2 = T Phi(omega) for a stationary process of
+two-sided spectral density Phi) and Phi_c a first-order spectrum of free intensity and
+time constant, Phi_c(w) = sigma_c^2 2 tau_c / (1 + (w tau_c)^2) (the Dryden form when
+tau = L/U; with tau free the shape follows what the data support, from white,
+tau -> 0, to integrated, tau large). The Whittle log-likelihood
+
+    l = -sum_k [ ln det(pi S_k) + v_k^H S_k^{-1} v_k ]
+
+is maximised over psi = (theta, eta), eta = (ln R_i, sigma_c^2, ln tau_c), by Fisher
+scoring with exact gradients: the score and the Fisher information of a complex Gaussian
+with mean Y(theta) and covariance S(psi),
+
+    dl/dpsi_i = sum_k 2 Re(J_ki^H S^-1 v_k) + v_k^H S^-1 dS_i S^-1 v_k - tr(S^-1 dS_i),
+    F_ij      = sum_k 2 Re(J_ki^H S^-1 J_kj) + tr(S^-1 dS_i S^-1 dS_j),
+
+where dS/dtheta comes from the exact sensitivities dG/dtheta. sigma_c^2 >= 0 is kept on
+its boundary when the data want less than none; the time constant of a channel at zero
+intensity is not identified and is not reported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayeslat.errors import ModelError
+from bayeslat.names import DISTURBANCES, OUTPUT_NAMES
+
+#: time constants of the disturbance spectra are kept in [1e-3, 1e3] s
+LOG_TAU_BOUNDS = (math.log(1e-3), math.log(1e3))
+
+
+@dataclass(frozen=True)
+class NoiseState:
+    """The noise model at one point: R (5,), intensities sigma2 (nc,), time constants tau (nc,)."""
+
+    channels: tuple[str, ...]
+    R: np.ndarray
+    sigma2: np.ndarray
+    tau: np.ndarray
+
+    def phi(self, omega: np.ndarray) -> np.ndarray:
+        """Phi_c(omega) (m, nc)."""
+        wt = omega[:, None] * self.tau[None, :]
+        return self.sigma2[None, :] * 2 * self.tau[None, :] / (1 + wt**2)
+
+    def as_dict(self, bounds: dict | None = None) -> dict:
+        """The noise model as FIT.json reports it (bounds by parameter name, if given)."""
+        bounds = bounds or {}
+        out = {"measurement_noise": {o: float(r) for o, r in zip(OUTPUT_NAMES, self.R)},
+               "spectrum": "first-order: Phi(w) = sigma^2 2 tau / (1 + (w tau)^2)",
+               "disturbances": {}}
+        for c, s2, tau in zip(self.channels, self.sigma2, self.tau):
+            entry = {"sigma": math.sqrt(max(s2, 0.0)), "sigma2": float(s2),
+                     "sigma2_bound": bounds.get(f"{c}.sigma2")}
+            if s2 > 0:
+                entry.update(tau_s=float(tau), tau_s_bound=bounds.get(f"{c}.tau_s"))
+            else:
+                entry.update(tau_s=None, note="zero intensity: the time constant is not "
+                                              "identified and not reported")
+            out["disturbances"][c] = entry
+        return out
+
+
+class ProcessNoiseLikelihood:
+    """The likelihood of a :class:`~bayeslat.inference.likelihood.Likelihood`'s model and
+    data with disturbances ``channels`` in the noise (see the module docstring).
+
+    Parameters psi: the likelihood's (model parameters, boundary nuisance), then
+    ``R_<output>`` (log), ``<channel>.sigma2``, ``<channel>.tau_s`` (log) per channel.
+    """
+
+    def __init__(self, likelihood, channels):
+        channels = tuple(channels)
+        unknown = [c for c in channels if c not in DISTURBANCES]
+        if unknown or not channels:
+            raise ModelError(f"process noise needs disturbances from {DISTURBANCES}; got {channels}")
+        self.L, self.channels = likelihood, channels
+        self.n, self.nc = likelihood.n, len(channels)
+        self.noise_names = (tuple(f"R_{o}" for o in OUTPUT_NAMES)
+                            + tuple(f"{c}.sigma2" for c in channels)
+                            + tuple(f"{c}.tau_s" for c in channels))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.L.names) + self.noise_names
+
+    def pack(self, theta: np.ndarray, state: NoiseState) -> np.ndarray:
+        return np.concatenate([theta, np.log(state.R), state.sigma2, np.log(state.tau)])
+
+    def unpack(self, psi: np.ndarray) -> tuple[np.ndarray, NoiseState]:
+        n, nc = self.n, self.nc
+        eta = psi[n:]
+        return psi[:n], NoiseState(self.channels, np.exp(eta[:5]), eta[5:5 + nc].copy(),
+                                   np.exp(eta[5 + nc:]))
+
+    # ----- evaluation
+    def _spectra(self, theta, jacobian):
+        L = self.L
+        th, Dx = L._split(theta)
+        d = L.data
+        Y, dY, dYx, G, dG = L.model.response_and_disturbances(
+            th[0], d.omega, d.U, None if Dx is None else Dx[0], self.channels,
+            duration=d.duration, jacobian=jacobian)
+        v = d.Z - Y
+        J = None
+        if jacobian:
+            J = dY
+            if L._dDx.shape[0]:
+                J = np.concatenate([dY, np.einsum("kij,nkj->kin", dYx, L._dDx)], axis=-1)
+        return v, J, G, dG
+
+    def covariance(self, G: np.ndarray, state: NoiseState) -> np.ndarray:
+        """S_k (m, 5, 5) from the disturbance transfer G (m, 5, nc)."""
+        T = self.L.data.duration
+        phi = state.phi(self.L.data.omega)
+        S = T * np.einsum("kc,kic,kjc->kij", phi, G, G.conj())
+        S[:, range(5), range(5)] += state.R
+        return S
+
+    def per_frequency_loglike(self, psi: np.ndarray) -> np.ndarray:
+        """ln p_k = -ln det(pi S_k) - v_k^H S_k^-1 v_k, (m,)."""
+        theta, state = self.unpack(np.asarray(psi, float))
+        v, _, G, _ = self._spectra(theta, False)
+        S = self.covariance(G, state)
+        sign, logdet = np.linalg.slogdet(math.pi * S)
+        quad = np.real(np.einsum("ki,ki->k", v.conj(), np.linalg.solve(S, v[..., None])[..., 0]))
+        return -logdet - quad
+
+    def loglike(self, psi: np.ndarray) -> float:
+        return float(self.per_frequency_loglike(psi).sum())
+
+    def score_and_information(self, psi: np.ndarray):
+        """(l, dl/dpsi, Fisher information, S_k, J) at psi (see the module docstring)."""
+        theta, state = self.unpack(np.asarray(psi, float))
+        v, J, G, dG = self._spectra(theta, True)
+        d = self.L.data
+        T, omega = d.duration, d.omega
+        m, n_model, nc = d.m, self.L.n_model, self.nc
+        S = self.covariance(G, state)
+        Sinv = np.linalg.inv(S)
+        sign, logdet = np.linalg.slogdet(math.pi * S)
+        w = np.einsum("kij,kj->ki", Sinv, v)                            # S^-1 v
+        ll = float(np.sum(-logdet - np.real(np.einsum("ki,ki->k", v.conj(), w))))
+        n_all = self.n + 5 + 2 * nc
+        dS = np.zeros((m, n_all, 5, 5), complex)
+        phi = state.phi(omega)                                          # (m, nc)
+        # theta: dS = T sum_c phi_c (dg g^H + g dg^H), model parameters only
+        outer = np.einsum("kc,kicp,kjc->kpij", phi, dG, G.conj())
+        dS[:, :n_model] = T * (outer + np.conj(np.swapaxes(outer, -1, -2)))
+        for i in range(5):                                              # ln R_i
+            dS[:, self.n + i, i, i] = state.R[i]
+        gg = np.einsum("kic,kjc->kcij", G, G.conj())                    # (m, nc, 5, 5)
+        wt = omega[:, None] * state.tau[None, :]
+        shape = 2 * state.tau[None, :] / (1 + wt**2)                    # dPhi / d sigma2
+        dphi_dlogtau = phi * (1 - wt**2) / (1 + wt**2)
+        dS[:, self.n + 5:self.n + 5 + nc] = T * shape[..., None, None] * gg
+        dS[:, self.n + 5 + nc:] = T * dphi_dlogtau[..., None, None] * gg
+        A = np.einsum("kij,kpjl->kpil", Sinv, dS)                       # S^-1 dS_p
+        score = (-np.real(np.einsum("kpii->p", A))
+                 + np.real(np.einsum("ki,kpij,kj->p", w.conj(), dS, w)))
+        F = np.real(np.einsum("kpab,kqba->pq", A, A, optimize=True))
+        Jf = np.zeros((m, 5, n_all), complex)
+        Jf[..., :self.n] = J
+        score += 2 * np.real(np.einsum("kip,ki->p", Jf.conj(), w))
+        F += 2 * np.real(np.einsum("kip,kij,kjq->pq", Jf.conj(), Sinv, Jf, optimize=True))
+        return ll, score, F, S, J
+
+    # ----- maximisation
+    def fit(self, psi0: np.ndarray, lower: np.ndarray, upper: np.ndarray, *,
+            max_iter: int = 100, tol: float = 1e-8):
+        """Fisher scoring from psi0 within [lower, upper] (theta's bounds; sigma2 >= 0).
+
+        Returns (psi, loglike, Fisher information, converged, iterations).
+        """
+        psi = np.clip(np.asarray(psi0, float), lower, upper)
+        ll, g, F, _, _ = self.score_and_information(psi)
+        converged = False
+        it = 0
+        for it in range(1, max_iter + 1):
+            active = self._active(psi, g, F, lower, upper)
+            step = np.zeros_like(psi)
+            idx = np.flatnonzero(active)
+            step[idx] = np.linalg.lstsq(F[np.ix_(idx, idx)], g[idx], rcond=None)[0]
+            decrement = float(g[idx] @ step[idx])
+            if decrement < tol * max(1.0, abs(ll)) * 1e-3 or decrement < 1e-9:
+                converged = True
+                break
+            alpha, accepted = 1.0, False
+            for _ in range(30):
+                trial = np.clip(psi + alpha * step, lower, upper)
+                ll_new = self.loglike(trial)
+                if np.isfinite(ll_new) and ll_new >= ll - 1e-12 * abs(ll):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                converged = decrement < 1e-6
+                break
+            psi = trial
+            ll, g, F, _, _ = self.score_and_information(psi)
+        return psi, ll, F, converged, it
+
+    def _active(self, psi, g, F, lower, upper) -> np.ndarray:
+        """Parameters free to move: informative, and not pressed against a bound; the time
+        constant of a channel at zero intensity is frozen (it is not identified)."""
+        diag = np.diag(F)
+        active = diag > 1e-14 * max(diag.max(), 1e-300)
+        at_lower = (psi <= lower) & (g < 0)
+        at_upper = (psi >= upper) & (g > 0)
+        active &= ~(at_lower | at_upper)
+        base = self.n + 5
+        for c in range(self.nc):
+            if psi[base + c] <= 0:
+                active[base + self.nc + c] = False
+        return active
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box constraints of psi: theta's own, ln R free, sigma2 >= 0, ln tau in range."""
+        lo_m, hi_m = self.L.model.parameter_set.bounds
+        n_nuis = self.n - self.L.n_model
+        nc = self.nc
+        lower = np.concatenate([lo_m, np.full(n_nuis, -np.inf), np.full(5, -np.inf),
+                                np.zeros(nc), np.full(nc, LOG_TAU_BOUNDS[0])])
+        upper = np.concatenate([hi_m, np.full(n_nuis, np.inf), np.full(5, np.inf),
+                                np.full(nc, np.inf), np.full(nc, LOG_TAU_BOUNDS[1])])
+        return lower, upper
