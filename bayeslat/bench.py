@@ -438,14 +438,15 @@ def ess_on_one_core(quick: bool = False) -> dict:
     second of the kept chain). The baseline repeats the measured run (same seed) on the
     numpy-solve likelihood.
     """
-    from bayeslat.inference import posterior as bayes
+    from bayeslat.inference.posterior import Posterior
+    from bayeslat.inference.sampler import sample
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     likelihood, fit_result = case_one()
-    posterior = bayes.Posterior(likelihood, fit_result)
-    pilot = bayes.sample(posterior, steps=300 if quick else 1000, burn=100 if quick else 300,
-                         seed=11)
+    posterior = Posterior(likelihood, fit_result)
+    pilot = sample(posterior, steps=300 if quick else 1000, burn=100 if quick else 300,
+                   seed=11)
     tau = float(np.nanmax(pilot.autocorr_time))
     n_walkers = int(pilot.settings["walkers"])
     burn = max(200, math.ceil(5 * tau))
@@ -458,11 +459,11 @@ def ess_on_one_core(quick: bool = False) -> dict:
                            "noise": "plug-in S (MLE)", "cpus": len(os.sched_getaffinity(0)),
                            "pilot_tau_max": tau, "burn": burn, "kept_steps": kept}}
     for label, post in (("", posterior),
-                        ("_numpy_solve", bayes.Posterior(
+                        ("_numpy_solve", Posterior(
                             NumpySolveLikelihood(likelihood.model, likelihood.data),
                             fit_result))):
         cpu0 = time.process_time()
-        res = bayes.sample(post, steps=burn + kept, burn=burn, seed=12)
+        res = sample(post, steps=burn + kept, burn=burn, seed=12)
         cpu = time.process_time() - cpu0
         ess = np.minimum(res.ess, res.ess_tau)
         for suffix, seconds in (("", res.elapsed_s), ("_cpu", cpu)):
@@ -483,7 +484,8 @@ def ess_on_one_core(quick: bool = False) -> dict:
 # ----------------------------------------------------------------------------- memory
 def _peak_memory(quick: bool) -> dict:
     """ru_maxrss of a child running ``bayeslat study paper --fast``, and of a bare import."""
-    imports = "import bayeslat.cli, bayeslat.inference.posterior, bayeslat.inference.mle, bayeslat.sim.simulate"
+    imports = ("import bayeslat.cli, bayeslat.inference.sampler, bayeslat.inference.compare, "
+               "bayeslat.inference.mle, bayeslat.sim.simulate")
     base, _, _ = _child_rss([sys.executable, "-c", imports], timeout=600)
     out = {"peak_memory_mb": None, "peak_memory_import_mb": base}
     if quick:

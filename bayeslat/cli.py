@@ -234,7 +234,9 @@ def _print_warnings(warnings) -> None:
 
 
 def _cmd_sample(args) -> int:
-    from bayeslat.inference.posterior import Posterior, sample, save_netcdf, to_inference_data
+    from bayeslat.inference.arviz_io import save_netcdf, to_inference_data
+    from bayeslat.inference.posterior import Posterior
+    from bayeslat.inference.sampler import sample
 
     likelihood, mle = _fit_for_cli(args)
     if not mle.converged:

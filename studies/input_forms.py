@@ -11,7 +11,7 @@ from __future__ import annotations
 import _studykit as kit
 from bayeslat.paper import experiments as paper
 from bayeslat.paper import published as seed_tables
-from bayeslat.inference.posterior import overlaps
+from bayeslat.inference.compare import overlaps
 from bayeslat.plots.posterior import input_form_overlay
 
 FORMS = ("paper", "3211")

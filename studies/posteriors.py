@@ -12,7 +12,8 @@ import numpy as np
 
 import _studykit as kit
 from bayeslat.paper import experiments as paper
-from bayeslat.inference.posterior import compare_models, crosscheck, posterior_shifts, to_inference_data
+from bayeslat.inference.arviz_io import to_inference_data
+from bayeslat.inference.compare import compare_models, crosscheck, posterior_shifts
 from bayeslat.model.equivalent import aileron_offsets
 from bayeslat.plots.posterior import corner_plot, posterior_shift_figure, trace_figure
 
@@ -66,7 +67,7 @@ def run(out_dir, fast: bool = False) -> dict:
              formats={"tau max (steps)": ".1f", "N/tau min": ".1f", "ESS min": ".0f",
                       "acceptance": ".3f", "time (s)": ".1f"},
              note="converged: N/tau >= 50, bulk ESS >= 400, burn-in >= 2 tau, acceptance "
-                  "sane (bayeslat.inference.posterior). Shorter chains are reported as such, not hidden.",
+                  "sane (bayeslat.inference.sampler). Shorter chains are reported as such, not hidden.",
              text_columns=("case",))
 
     # ----- shifts

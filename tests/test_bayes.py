@@ -12,7 +12,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from bayeslat.inference import posterior as bayes
+from bayeslat.inference.arviz_io import load_netcdf, save_netcdf, to_inference_data
+from bayeslat.inference.compare import (compare_models, crosscheck, format_table, overlap,
+                                        posterior_shifts)
+from bayeslat.inference.posterior import Posterior
+from bayeslat.inference.sampler import sample
 from bayeslat.errors import ModelError, OutputExistsError
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import fit
@@ -53,12 +57,12 @@ def problem(model):
 
 @pytest.fixture(scope="module")
 def posterior(problem):
-    return bayes.Posterior(*problem)
+    return Posterior(*problem)
 
 
 @pytest.fixture(scope="module")
 def short_result(posterior):
-    return bayes.sample(posterior, walkers=32, steps=300, burn=100, seed=5)
+    return sample(posterior, walkers=32, steps=300, burn=100, seed=5)
 
 
 # ----------------------------------------------------------------------------- log_prob
@@ -84,7 +88,7 @@ def test_log_prob_is_vectorised_and_minus_inf_outside_the_prior(posterior, probl
 def test_priors_model_bounds_and_nuisance_width(model):
     data = _spectra(model)
     likelihood, mle = _problem(model, data, boundary="delta")
-    post = bayes.Posterior(likelihood, mle, prior_bounds={"Clp": (-1.0, 0.0)})
+    post = Posterior(likelihood, mle, prior_bounds={"Clp": (-1.0, 0.0)})
     lo_m, hi_m = model.parameter_set.bounds
     k = likelihood.n_model
     i_clp = post.names.index("Clp")
@@ -94,12 +98,12 @@ def test_priors_model_bounds_and_nuisance_width(model):
     np.testing.assert_allclose(post.upper[k:], mle.values[k:] + 50 * mle.crb[k:])
     assert post.prior_source[k] == "MLE +/- 50 CRB"
     with pytest.raises(ModelError, match="Cyb"):
-        bayes.Posterior(likelihood, mle, prior_bounds={"Cyb": (0.0, 1.0)})   # MLE outside
+        Posterior(likelihood, mle, prior_bounds={"Cyb": (0.0, 1.0)})   # MLE outside
 
 
 def test_marginal_noise_uses_the_likelihood_and_refuses_full_S(model, problem):
     likelihood, mle = problem
-    post = bayes.Posterior(likelihood, mle, noise="marginal")
+    post = Posterior(likelihood, mle, noise="marginal")
     batch = mle.values + 1e-3 * np.random.default_rng(1).standard_normal((4, post.n))
     np.testing.assert_allclose(post.log_likelihood(batch), likelihood.marginal_loglike(batch),
                                rtol=1e-12)
@@ -108,16 +112,16 @@ def test_marginal_noise_uses_the_likelihood_and_refuses_full_S(model, problem):
     np.testing.assert_allclose(diff, diff[0], rtol=1e-10)
     full = Likelihood(model, likelihood.data, boundary="none", noise="full")
     with pytest.raises(ModelError, match="diagonal"):
-        bayes.Posterior(full, fit(full), noise="marginal")
+        Posterior(full, fit(full), noise="marginal")
     other = Likelihood(model.with_parameters(Cyp={"free": False}), likelihood.data,
                        boundary="none")
     with pytest.raises(ModelError, match="not the likelihood's"):
-        bayes.Posterior(other, mle)
+        Posterior(other, mle)
 
 
 # ----------------------------------------------------------------------------- sampling
 def _assert_gaussian_crosscheck(mle, result):
-    rows = bayes.crosscheck(mle, result)
+    rows = crosscheck(mle, result)
     assert [r["parameter"] for r in rows] == list(mle.names)
     for row in rows:
         assert not row["flagged"], (row["parameter"], row["reason"])
@@ -127,8 +131,8 @@ def _assert_gaussian_crosscheck(mle, result):
 def test_posterior_reproduces_mle_and_crb_when_near_gaussian(problem, posterior):
     likelihood, mle = problem
     # start in a ball 10x smaller than the CRBs: the chain has to expand to the posterior
-    result = bayes.sample(posterior, walkers=56, steps=2000, burn=500, seed=11,
-                          init_scale=0.1)
+    result = sample(posterior, walkers=56, steps=2000, burn=500, seed=11,
+                    init_scale=0.1)
     assert result.chain.shape == (1500, 56, 14)
     assert 0.2 < result.acceptance_fraction.mean() < 0.6
     assert np.all(result.ess_tau > 1000)
@@ -139,19 +143,19 @@ def test_posterior_reproduces_mle_and_crb_when_near_gaussian(problem, posterior)
 @pytest.mark.parametrize("noise", ["plugin", "marginal"])
 def test_long_chain_converges_and_matches_crb(problem, noise):
     likelihood, mle = problem
-    post = bayes.Posterior(likelihood, mle, noise=noise)
-    result = bayes.sample(post, steps=12000, burn=2000, seed=21, init_scale=0.1)
+    post = Posterior(likelihood, mle, noise=noise)
+    result = sample(post, steps=12000, burn=2000, seed=21, init_scale=0.1)
     assert result.converged, result.warnings
     assert np.all(result.n_over_tau >= 50) and np.all(result.ess >= 400)
     _assert_gaussian_crosscheck(mle, result)
     # tighter in the long run: mean within 0.1 CRB, sd within 10 %
-    for row in bayes.crosscheck(mle, result):
+    for row in crosscheck(mle, result):
         assert abs(row["shift_crb"]) < 0.1 and 0.9 < row["sd_crb"] < 1.1, row
 
 
 def test_same_seed_same_chain_other_seed_other_chain(posterior):
     def run(seed):
-        return bayes.sample(posterior, walkers=32, steps=40, burn=0, seed=seed)
+        return sample(posterior, walkers=32, steps=40, burn=0, seed=seed)
 
     a, b, c = run(3), run(3), run(4)
     np.testing.assert_array_equal(a.chain, b.chain)
@@ -175,28 +179,28 @@ def test_backend_hook_writes_the_chain_and_refuses_an_existing_file(posterior, t
     import emcee
 
     path = tmp_path / "chain.h5"
-    result = bayes.sample(posterior, walkers=32, steps=20, burn=5, seed=1, backend_path=path)
+    result = sample(posterior, walkers=32, steps=20, burn=5, seed=1, backend_path=path)
     stored = emcee.backends.HDFBackend(str(path), read_only=True)
     np.testing.assert_array_equal(stored.get_chain(discard=5), result.chain)
     with pytest.raises(OutputExistsError):
-        bayes.sample(posterior, walkers=32, steps=20, burn=5, seed=1, backend_path=path)
+        sample(posterior, walkers=32, steps=20, burn=5, seed=1, backend_path=path)
 
 
 def test_bad_sampler_settings_are_refused(posterior):
     with pytest.raises(ModelError, match="walkers"):
-        bayes.sample(posterior, walkers=20)
+        sample(posterior, walkers=20)
     with pytest.raises(ModelError, match="burn"):
-        bayes.sample(posterior, walkers=32, steps=10, burn=10)
+        sample(posterior, walkers=32, steps=10, burn=10)
     with pytest.raises(ModelError, match="moves"):
-        bayes.sample(posterior, walkers=32, steps=10, burn=0, moves="gibbs")
+        sample(posterior, walkers=32, steps=10, burn=0, moves="gibbs")
 
 
 # ----------------------------------------------------------------------------- files
 def test_netcdf_round_trip_keeps_names_attributes_and_pointwise_loglike(short_result,
                                                                         posterior, tmp_path):
-    idata = bayes.to_inference_data(short_result)
-    path = bayes.save_netcdf(idata, tmp_path / "POSTERIOR.nc")
-    back = bayes.load_netcdf(path)
+    idata = to_inference_data(short_result)
+    path = save_netcdf(idata, tmp_path / "POSTERIOR.nc")
+    back = load_netcdf(path)
     assert set(back.posterior.data_vars) == set(short_result.names)
     for i, name in enumerate(short_result.names):
         np.testing.assert_array_equal(back.posterior[name].transpose("draw", "chain").values,
@@ -221,8 +225,8 @@ def test_netcdf_round_trip_keeps_names_attributes_and_pointwise_loglike(short_re
                                posterior.likelihood.data.Z)
     assert back.sample_stats["lp"].dims == ("chain", "draw")
     with pytest.raises(OutputExistsError):
-        bayes.save_netcdf(idata, path)
-    bayes.save_netcdf(idata, path, force=True)
+        save_netcdf(idata, path)
+    save_netcdf(idata, path, force=True)
 
 
 # ----------------------------------------------------------------------------- LOO
@@ -233,10 +237,10 @@ def test_loo_ranks_the_model_with_the_missing_parameter_first(model):
                   "Cyp = 0": truth_model.with_parameters(Cyp={"value": 0.0, "free": False})}
     idatas = {}
     for label, candidate in candidates.items():
-        post = bayes.Posterior(*_problem(candidate, data))
-        result = bayes.sample(post, walkers=32, steps=700, burn=200, thin=2, seed=2)
-        idatas[label] = bayes.to_inference_data(result)
-    table = bayes.compare_models(idatas)
+        post = Posterior(*_problem(candidate, data))
+        result = sample(post, walkers=32, steps=700, burn=200, thin=2, seed=2)
+        idatas[label] = to_inference_data(result)
+    table = compare_models(idatas)
     assert [row["model"] for row in table] == ["Cyp free", "Cyp = 0"]
     assert table[0]["rank"] == 1 and table[0]["d_elpd"] == 0.0
     assert table[1]["d_elpd"] > 5 * table[1]["d_se"] > 0
@@ -249,19 +253,19 @@ def test_loo_ranks_the_model_with_the_missing_parameter_first(model):
 def test_overlap_bhattacharyya_coefficient():
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal(20000), rng.standard_normal(20000)
-    assert bayes.overlap(a, a) == pytest.approx(1.0, abs=1e-6)
-    assert bayes.overlap(a, b) > 0.99
-    assert bayes.overlap(a, b + 50) < 1e-3
-    assert bayes.overlap(a, b + 1) == pytest.approx(math.exp(-1 / 8), abs=0.03)
+    assert overlap(a, a) == pytest.approx(1.0, abs=1e-6)
+    assert overlap(a, b) > 0.99
+    assert overlap(a, b + 50) < 1e-3
+    assert overlap(a, b + 1) == pytest.approx(math.exp(-1 / 8), abs=0.03)
     with pytest.raises(ModelError):
-        bayes.overlap(a, np.ones(10))
+        overlap(a, np.ones(10))
 
 
 # ----------------------------------------------------------------------------- tables
 def test_posterior_shifts_against_truth_and_equivalent(short_result, model):
     truth = dict(zip(model.param_names, model.theta0))
     cases = {"III": short_result, "III again": short_result}
-    rows = bayes.posterior_shifts(cases, truth, {"III": {"Clp": -0.5}})
+    rows = posterior_shifts(cases, truth, {"III": {"Clp": -0.5}})
     assert len(rows) == 2 * 14 and rows[0]["parameter"] == "Cyb"
     clp = [r for r in rows if r["parameter"] == "Clp"]
     x = short_result.samples("Clp")
@@ -269,10 +273,9 @@ def test_posterior_shifts_against_truth_and_equivalent(short_result, model):
     assert clp[0]["z_truth"] == pytest.approx((x.mean() - truth["Clp"]) / x.std(ddof=1))
     assert clp[0]["z_equivalent"] == pytest.approx((x.mean() + 0.5) / x.std(ddof=1))
     assert clp[1]["equivalent"] is None and clp[1]["z_equivalent"] is None
-    flat = bayes.posterior_shifts({"III": short_result}, truth, {"Clp": -0.5})
+    flat = posterior_shifts({"III": short_result}, truth, {"Clp": -0.5})
     assert [r for r in flat if r["parameter"] == "Clp"][0]["equivalent"] == -0.5
-    assert "shift_crb" in bayes.format_table(bayes.crosscheck(fit_of(short_result),
-                                                              short_result))
+    assert "shift_crb" in format_table(crosscheck(fit_of(short_result), short_result))
 
 
 def fit_of(result):

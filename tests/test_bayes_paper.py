@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from bayeslat.paper import experiments as paper
-from bayeslat.inference.posterior import compare_models, crosscheck, overlaps, posterior_shifts, to_inference_data
+from bayeslat.inference.arviz_io import to_inference_data
+from bayeslat.inference.compare import compare_models, crosscheck, overlaps, posterior_shifts
 from bayeslat.model.equivalent import aileron_offsets
 
 SETTINGS = paper.StudySettings(duration=60.0)

@@ -28,7 +28,7 @@ import warnings
 import numpy as np
 import pytest
 
-from bayeslat.inference import posterior as bayes
+from bayeslat.inference.posterior import Posterior
 from bayeslat.errors import DataError
 from bayeslat.data.flightdata import FlightData, validate
 from bayeslat.data.fourier import natural_grid, uniform_grid
@@ -98,7 +98,7 @@ def test_one_output_perfectly_predicted_keeps_s_invertible(navion):
     assert np.all(others > 1e6 * S[phi])                               # near singular S ...
     assert np.all(np.isfinite(result.crb)) and np.isfinite(result.log_likelihood)
     assert np.all(np.abs(result.values - navion.theta0) < 5 * result.crb)   # ... handled
-    posterior = bayes.Posterior(likelihood, result)
+    posterior = Posterior(likelihood, result)
     assert np.isfinite(posterior.log_prob(result.values)[0])
 
 
@@ -181,7 +181,7 @@ def test_a_parameter_without_information_gets_no_bound_and_a_warning(navion):
     informed = [i for i, n in enumerate(result.names) if n not in ("Cydr", "Cldr", "Cndr")]
     assert np.all(np.isfinite(result.crb[informed]))
     # the posterior is flat in it: its (finite) model bounds are its prior
-    posterior = bayes.Posterior(likelihood, result)
+    posterior = Posterior(likelihood, result)
     i = result.names.index("Cndr")
     moved = result.values.copy()
     moved[i] = 4.0
@@ -232,7 +232,7 @@ def test_an_unstable_truth_is_recovered_in_the_frequency_domain(unstable_fit):
     assert result.converged, result.warnings
     assert np.all(np.abs(result.values - truth.theta0) < 3 * result.crb)
     assert np.max(np.real(likelihood.model.eigenvalues(result.values))) > 0
-    posterior = bayes.Posterior(likelihood, result)
+    posterior = Posterior(likelihood, result)
     ball = result.values + result.crb * np.random.default_rng(0).standard_normal((16, result.crb.size))
     assert np.all(np.isfinite(posterior.log_prob(ball)))
 

@@ -25,7 +25,10 @@ import pytest
 import xarray as xr
 
 import bayeslat
-from bayeslat.inference import posterior as bayes
+from bayeslat.inference.arviz_io import save_netcdf, to_inference_data
+from bayeslat.inference.checkpoint import sigint_deferred
+from bayeslat.inference.posterior import Posterior
+from bayeslat.inference.sampler import sample
 from bayeslat.errors import DataError, ModelError, OutputExistsError
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import fit
@@ -146,7 +149,7 @@ def posterior():
                          x_start=np.zeros(4), x_end=np.zeros(4), band=(OMEGA[0], OMEGA[-1]),
                          source="synthetic")
     likelihood = Likelihood(model, data, boundary="none")
-    return bayes.Posterior(likelihood, fit(likelihood))
+    return Posterior(likelihood, fit(likelihood))
 
 
 RUN = dict(walkers=32, burn=10, seed=11, checkpoint_every=20)
@@ -154,7 +157,7 @@ RUN = dict(walkers=32, burn=10, seed=11, checkpoint_every=20)
 
 @pytest.fixture(scope="module")
 def straight(posterior):
-    return bayes.sample(posterior, steps=60, **RUN)
+    return sample(posterior, steps=60, **RUN)
 
 
 def _interrupting(posterior, after_calls, how):
@@ -175,7 +178,7 @@ def _interrupting(posterior, after_calls, how):
             os.kill(os.getpid(), signal.SIGINT)
         return log_prob(theta)
 
-    clone = object.__new__(bayes.Posterior)
+    clone = object.__new__(Posterior)
     clone.__dict__.update(posterior.__dict__)
     clone.log_prob = interrupted
     return clone, calls
@@ -191,13 +194,13 @@ def test_sigint_stores_the_step_under_way_and_resume_finishes_the_chain(posterio
     path = tmp_path / "chain.h5"
     clone, _ = _interrupting(posterior, AT_CALL, "signal")
     with pytest.raises(KeyboardInterrupt, match="--resume") as info:
-        bayes.sample(clone, steps=60, backend_path=path, **RUN)
+        sample(clone, steps=60, backend_path=path, **RUN)
     stopped = int(re.search(r"after (\d+) of 60 steps", str(info.value)).group(1))
     assert 40 < stopped < 60 and str(path) in str(info.value)
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert emcee.backends.HDFBackend(str(path), read_only=True).iteration == stopped
     assert _leftovers(tmp_path) == []
-    resumed = bayes.sample(posterior, steps=60, backend_path=path, resume=True, **RUN)
+    resumed = sample(posterior, steps=60, backend_path=path, resume=True, **RUN)
     np.testing.assert_array_equal(resumed.chain, straight.chain)
     np.testing.assert_array_equal(resumed.log_prob, straight.log_prob)
     np.testing.assert_array_equal(resumed.accepted, straight.accepted)
@@ -210,9 +213,9 @@ def test_hard_interrupt_loses_at_most_the_chunk_under_way(posterior, straight, t
     path = tmp_path / "chain.h5"
     clone, _ = _interrupting(posterior, AT_CALL, "exception")
     with pytest.raises(KeyboardInterrupt):
-        bayes.sample(clone, steps=60, backend_path=path, **RUN)
+        sample(clone, steps=60, backend_path=path, **RUN)
     assert emcee.backends.HDFBackend(str(path), read_only=True).iteration == 40
-    resumed = bayes.sample(posterior, steps=60, backend_path=path, resume=True, **RUN)
+    resumed = sample(posterior, steps=60, backend_path=path, resume=True, **RUN)
     np.testing.assert_array_equal(resumed.chain, straight.chain)
     assert resumed.settings["resumed_at_step"] == 40
 
@@ -220,35 +223,35 @@ def test_hard_interrupt_loses_at_most_the_chunk_under_way(posterior, straight, t
 def test_sigint_without_a_checkpoint_still_stops_cleanly(posterior):
     clone, _ = _interrupting(posterior, AT_CALL, "signal")
     with pytest.raises(KeyboardInterrupt, match=r"after \d+ of 60 steps$"):
-        bayes.sample(clone, steps=60, **RUN)
+        sample(clone, steps=60, **RUN)
 
 
 def test_a_run_can_be_extended_and_a_complete_one_is_read_not_rerun(posterior, straight,
                                                                      tmp_path):
     path = tmp_path / "chain.h5"
-    bayes.sample(posterior, steps=30, backend_path=path, **RUN)   # 30: not a chunk multiple
-    longer = bayes.sample(posterior, steps=60, backend_path=path, resume=True, **RUN)
+    sample(posterior, steps=30, backend_path=path, **RUN)   # 30: not a chunk multiple
+    longer = sample(posterior, steps=60, backend_path=path, resume=True, **RUN)
     np.testing.assert_array_equal(longer.chain, straight.chain)
     clone, calls = _interrupting(posterior, 1, "exception")
-    again = bayes.sample(clone, steps=60, backend_path=path, resume=True, **RUN)
+    again = sample(clone, steps=60, backend_path=path, resume=True, **RUN)
     assert calls["n"] == 0
     np.testing.assert_array_equal(again.chain, straight.chain)
     with pytest.raises(ModelError, match="holds 60 steps"):
-        bayes.sample(posterior, steps=40, backend_path=path, resume=True, **RUN)
+        sample(posterior, steps=40, backend_path=path, resume=True, **RUN)
 
 
 def test_checkpoint_interval_does_not_change_the_chain(posterior, straight, tmp_path):
-    other = bayes.sample(posterior, steps=60, backend_path=tmp_path / "c.h5",
-                         **{**RUN, "checkpoint_every": 7})
+    other = sample(posterior, steps=60, backend_path=tmp_path / "c.h5",
+                   **{**RUN, "checkpoint_every": 7})
     np.testing.assert_array_equal(other.chain, straight.chain)
 
 
 def test_existing_checkpoint_is_refused_unless_resume_or_force(posterior, straight, tmp_path):
     path = tmp_path / "chain.h5"
-    bayes.sample(posterior, steps=20, backend_path=path, **RUN)
+    sample(posterior, steps=20, backend_path=path, **RUN)
     with pytest.raises(OutputExistsError, match="--resume"):
-        bayes.sample(posterior, steps=60, backend_path=path, **RUN)
-    fresh = bayes.sample(posterior, steps=60, backend_path=path, force=True, **RUN)
+        sample(posterior, steps=60, backend_path=path, **RUN)
+    fresh = sample(posterior, steps=60, backend_path=path, force=True, **RUN)
     np.testing.assert_array_equal(fresh.chain, straight.chain)
     assert fresh.settings["resumed_at_step"] == 0
 
@@ -258,21 +261,21 @@ def test_existing_checkpoint_is_refused_unless_resume_or_force(posterior, straig
     ({"init_scale": 0.5}, "init_scale")])
 def test_resume_refuses_a_checkpoint_of_another_run(posterior, tmp_path, change, words):
     path = tmp_path / "chain.h5"
-    bayes.sample(posterior, steps=20, backend_path=path, **RUN)
+    sample(posterior, steps=20, backend_path=path, **RUN)
     with pytest.raises(DataError, match=words) as info:
-        bayes.sample(posterior, steps=40, backend_path=path, resume=True, **{**RUN, **change})
+        sample(posterior, steps=40, backend_path=path, resume=True, **{**RUN, **change})
     assert str(path) in str(info.value) and "--force" in str(info.value)
 
 
 def test_resume_refuses_another_posterior(posterior, tmp_path):
     path = tmp_path / "chain.h5"
-    bayes.sample(posterior, steps=20, backend_path=path, **RUN)
-    moved = object.__new__(bayes.Posterior)
+    sample(posterior, steps=20, backend_path=path, **RUN)
+    moved = object.__new__(Posterior)
     moved.__dict__.update(posterior.__dict__)
     fr = posterior.fit_result
     moved.fit_result = type(fr)(**{**fr.__dict__, "values": fr.values + 1e-3 * fr.crb})
     with pytest.raises(DataError, match="starting ball"):
-        bayes.sample(moved, steps=40, backend_path=path, resume=True, **RUN)
+        sample(moved, steps=40, backend_path=path, resume=True, **RUN)
 
 
 @pytest.mark.parametrize("damage", ["garbage", "empty", "foreign hdf5", "truncated"])
@@ -285,23 +288,23 @@ def test_resume_from_a_damaged_checkpoint_is_a_data_error(posterior, tmp_path, d
     elif damage == "foreign hdf5":
         emcee.backends.HDFBackend(str(path)).reset(32, posterior.n)
     else:
-        bayes.sample(posterior, steps=20, backend_path=path, **RUN)
+        sample(posterior, steps=20, backend_path=path, **RUN)
         path.write_bytes(path.read_bytes()[:2000])
     with pytest.raises(DataError, match="cannot resume") as info:
-        bayes.sample(posterior, steps=40, backend_path=path, resume=True, **RUN)
+        sample(posterior, steps=40, backend_path=path, resume=True, **RUN)
     assert str(path) in str(info.value)
 
 
 def test_resume_without_a_checkpoint_starts_from_the_beginning(posterior, straight, tmp_path):
-    result = bayes.sample(posterior, steps=60, backend_path=tmp_path / "new.h5", resume=True,
-                          **RUN)
+    result = sample(posterior, steps=60, backend_path=tmp_path / "new.h5", resume=True,
+                    **RUN)
     np.testing.assert_array_equal(result.chain, straight.chain)
 
 
 def test_ctrl_c_during_a_checkpoint_write_is_held_until_it_is_complete():
     done = []
     with pytest.raises(KeyboardInterrupt):
-        with bayes._sigint_deferred():
+        with sigint_deferred():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
             done.append("write finished")
@@ -312,8 +315,8 @@ def test_ctrl_c_during_a_checkpoint_write_is_held_until_it_is_complete():
 def test_ctrl_c_while_writing_the_posterior_leaves_the_previous_file(straight, tmp_path,
                                                                      monkeypatch):
     path = tmp_path / "POSTERIOR.nc"
-    idata = bayes.to_inference_data(straight)
-    bayes.save_netcdf(idata, path)
+    idata = to_inference_data(straight)
+    save_netcdf(idata, path)
     before = path.read_bytes()
     real = type(idata).to_netcdf
 
@@ -325,7 +328,7 @@ def test_ctrl_c_while_writing_the_posterior_leaves_the_previous_file(straight, t
 
     monkeypatch.setattr(type(idata), "to_netcdf", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        bayes.save_netcdf(idata, path, force=True)
+        save_netcdf(idata, path, force=True)
     assert path.read_bytes() == before
     assert _leftovers(tmp_path) == []
 

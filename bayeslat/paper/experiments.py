@@ -297,7 +297,8 @@ def posterior_cases(settings: StudySettings = StudySettings(), *, noise: float =
 
     Returns {case: (FitResult, PosteriorResult)} plus "data": the FrequencyData used.
     """
-    from bayeslat.inference.posterior import Posterior, sample
+    from bayeslat.inference.posterior import Posterior
+    from bayeslat.inference.sampler import sample
 
     data = simulate_truth(settings, noise=noise, seed=seed, input=input, clean=clean)
     fdata = FrequencyData.from_flight(data, settings.band)

@@ -1,8 +1,9 @@
 """Posterior figures: corner plot, posterior shifts across cases, input-form overlay, traces.
 
-Plotting only: every number shown comes from :mod:`bayeslat.inference.posterior` (draws, overlaps,
-autocorrelation times). Each function returns its :class:`matplotlib.figure.Figure`
-(built without pyplot, so nothing global changes) and accepts ``fig=`` to draw into.
+Plotting only: every number shown comes from the posterior result (draws, autocorrelation
+times) or :mod:`bayeslat.inference.compare` (overlaps). Each function returns its
+:class:`matplotlib.figure.Figure` (built without pyplot, so nothing global changes) and
+accepts ``fig=`` to draw into.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import numpy as np
 from emcee.autocorr import function_1d
 from matplotlib.figure import Figure
 
-from bayeslat.inference.posterior import PosteriorResult, overlap
+from bayeslat.inference.compare import overlap
+from bayeslat.inference.posterior import PosteriorResult
 
 _CASE_COLOURS = ("C0", "C1", "C2", "C3", "C4", "C5")
 
@@ -100,7 +102,7 @@ def input_form_overlay(results: Mapping[str, Mapping[str, PosteriorResult]], *,
     """Posteriors from two or more input forms overlaid, one column per case.
 
     ``results`` is ``{case: {input_form: PosteriorResult}}``. Each panel title gives the
-    Bhattacharyya overlap (:func:`bayeslat.inference.posterior.overlap`) of the forms' posteriors, the
+    Bhattacharyya overlap (:func:`bayeslat.inference.compare.overlap`) of the forms' posteriors, the
     smallest pairwise value when there are more than two forms.
     """
     cases = list(results)

@@ -68,7 +68,7 @@ import warnings
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", FutureWarning)
     import arviz as az
-from bayeslat.inference.posterior import load_netcdf
+from bayeslat.inference.arviz_io import load_netcdf
 
 idata = load_netcdf(work / "posterior.nc")
 az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
