@@ -368,7 +368,7 @@ def _data_folder() -> Path:
 
 
 def _twin_otter(quick: bool) -> dict:
-    from bayeslat.data.flightdata import load_twin_otter
+    from bayeslat.data.sidpac import load_twin_otter
     from bayeslat.inference.mle import equation_error_start, fit
     from bayeslat.model.lateral import LateralModel
 

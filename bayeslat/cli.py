@@ -162,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_simulate(args) -> int:
-    from bayeslat.data.flightdata import write_flight_data
+    from bayeslat.data.io import write_flight_data
     from bayeslat.sim.simulate import simulate_flight
 
     from bayeslat.atomic import check_writable
@@ -179,7 +179,8 @@ def _cmd_simulate(args) -> int:
 
 def _load_for_estimation(args):
     """Flight data, model and frequency data for estimate/sample/diagnose."""
-    from bayeslat.data.flightdata import aircraft_from_flight_data, read_flight_data
+    from bayeslat.data.condition import aircraft_from_flight_data
+    from bayeslat.data.io import read_flight_data
     from bayeslat.inference.likelihood import FrequencyData
     from bayeslat.model.lateral import LateralModel
 
@@ -259,7 +260,7 @@ def _cmd_sample(args) -> int:
 def _cmd_diagnose(args) -> int:
     from bayeslat.atomic import check_writable
     from bayeslat.loop.diagnose import diagnose
-    from bayeslat.data.flightdata import read_flight_data
+    from bayeslat.data.io import read_flight_data
 
     check_writable(args.output, args.force)
     if args.figure is not None:

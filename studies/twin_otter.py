@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import _studykit as kit
-from bayeslat.data.flightdata import load_twin_otter
+from bayeslat.data.sidpac import load_twin_otter
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import equation_error_start, fit
 from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
@@ -168,7 +168,7 @@ def _loop(st: kit.Study, folder: Path) -> None:
               "Residual spectra of f1_017 before and after the loop (dashed: noise level; "
               "shaded: structure left unexplained).", dpi=70)
     from bayeslat.loop.diagnose import time_histories
-    from bayeslat.data.flightdata import load_twin_otter
+    from bayeslat.data.sidpac import load_twin_otter
     from bayeslat.plots.diagnose import time_history_figure
 
     for maneuver, role in (("017", "analysed"), ("014", "validation")):

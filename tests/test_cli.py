@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from bayeslat.cli import main
-from bayeslat.data.flightdata import read_csv
+from bayeslat.data.csv import read_csv
 
 
 def run(capsys, *argv):

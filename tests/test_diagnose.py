@@ -21,7 +21,7 @@ from bayeslat.loop.diagnose import (LoopResult, _ScaledIndicial, band_scan,
                                band_limited_time_series, coherence_scan, diagnose,
                                simulate_model, time_histories, twin_otter_loop, whiteness_test)
 from bayeslat.model.effects import compose, make_effect, make_likelihood
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.aero.forms import steady_value
 from bayeslat.data.fourier import fourier_transform
 from bayeslat.aero.indicial import unsteady_forms

@@ -30,7 +30,7 @@ import pytest
 
 from bayeslat.inference.posterior import Posterior
 from bayeslat.errors import DataError
-from bayeslat.data.flightdata import FlightData, validate
+from bayeslat.data.record import FlightData, validate
 from bayeslat.data.fourier import natural_grid, uniform_grid
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import equation_error_start, fit

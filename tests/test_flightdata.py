@@ -11,18 +11,12 @@ import pytest
 import scipy.io
 
 from bayeslat.errors import DataError, OutputExistsError
-from bayeslat.data.flightdata import (
-    FlightData,
-    aircraft_from_flight_data,
-    load_twin_otter,
-    read_csv,
-    read_flight_data,
-    read_netcdf,
-    validate,
-    write_csv,
-    write_flight_data,
-    write_netcdf,
-)
+from bayeslat.data.condition import aircraft_from_flight_data
+from bayeslat.data.csv import read_csv, write_csv
+from bayeslat.data.io import read_flight_data, write_flight_data
+from bayeslat.data.netcdf import read_netcdf, write_netcdf
+from bayeslat.data.record import FlightData, validate
+from bayeslat.data.sidpac import load_twin_otter
 
 COLUMNS = ["t", "beta", "p", "r", "phi", "ay", "dr", "da"]
 TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) / "twin-otter"

@@ -36,9 +36,12 @@ from hypothesis import strategies as st
 from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
 from bayeslat.cli import main
 from bayeslat.errors import AircraftError, BayeslatError, DataError
-from bayeslat.data.flightdata import (REQUIRED_COLUMNS, UNITS, aircraft_from_flight_data,
-                                 load_twin_otter, read_csv, read_flight_data,
-                                 write_csv, write_netcdf)
+from bayeslat.data.condition import aircraft_from_flight_data
+from bayeslat.data.csv import read_csv, write_csv
+from bayeslat.data.io import read_flight_data
+from bayeslat.data.netcdf import write_netcdf
+from bayeslat.data.record import REQUIRED_COLUMNS, UNITS
+from bayeslat.data.sidpac import load_twin_otter
 from bayeslat.sim.simulate import simulate_flight
 
 TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) \

@@ -16,7 +16,7 @@ from scipy import signal
 from bayeslat.aero import forms as F
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import ModelError
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.sim.inputs import make_input
 from bayeslat.sim.simulate import add_noise, simulate, simulate_flight, state_space
 

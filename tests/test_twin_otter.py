@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bayeslat.data.flightdata import load_twin_otter
+from bayeslat.data.sidpac import load_twin_otter
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import equation_error_start, fit, prediction_error
 from bayeslat.model.lateral import LateralModel

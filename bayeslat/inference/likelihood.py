@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bayeslat.errors import DataError, ModelError
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.data.fourier import endpoint_detrend, fourier_transform, natural_grid, uniform_grid
 from bayeslat.model.lateral import (OUTPUT_NAMES, STATE_NAMES, BatchLU, LateralModel, _dot, _output_map,
                     _output_spectra)

@@ -51,7 +51,7 @@ from bayeslat.model.effects import (AccelerometerPosition, DerivativeChange, Dri
                       VanePosition, candidate_effects, compose, make_effect, make_likelihood,
                       short_name)
 from bayeslat.errors import ModelError
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.inference.likelihood import FrequencyData
 from bayeslat.inference.mle import FitResult, equation_error_start, fit
 from bayeslat.model.lateral import OUTPUT_NAMES, STATE_NAMES, Derivatives, LateralModel, UnsteadyAero
@@ -1001,7 +1001,7 @@ def twin_otter_loop(data_dir, *, band: tuple[float, float] | None = None,
     """
     from pathlib import Path
 
-    from bayeslat.data.flightdata import load_twin_otter
+    from bayeslat.data.sidpac import load_twin_otter
 
     data_dir = Path(data_dir)
     est, ac = load_twin_otter(data_dir / "totter_f1_017_data.mat")

@@ -20,7 +20,7 @@ import numpy as np
 
 from bayeslat.aircraft import load_aircraft
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import FitResult, equation_error_start, fit
 from bayeslat.model.lateral import LateralModel

@@ -65,7 +65,7 @@ from scipy.linalg import expm
 from scipy.signal import fftconvolve
 
 from bayeslat.errors import DataError, ModelError, NumericalError
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.aero.forms import UnsteadyForms, steady_value
 from bayeslat.sim.inputs import make_input
 

@@ -77,7 +77,7 @@ az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
 # ## The same in Python
 
 # %%
-from bayeslat.data.flightdata import read_flight_data
+from bayeslat.data.io import read_flight_data
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import equation_error_start, fit as mle_fit
 from bayeslat.model.lateral import LateralModel

@@ -17,7 +17,7 @@ TWIN_OTTER = DATA / "twin-otter" / "totter_f1_017_data.mat"
 
 
 def problems():
-    from bayeslat.data.flightdata import load_twin_otter
+    from bayeslat.data.sidpac import load_twin_otter
     from bayeslat.inference.likelihood import FrequencyData, Likelihood
     from bayeslat.inference.mle import equation_error_start, fit
     from bayeslat.model.lateral import LateralModel
