@@ -12,7 +12,7 @@ import _studykit as kit
 from bayeslat.paper import experiments as paper
 from bayeslat.paper import published as seed_tables
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets
-from bayeslat.aero.indicial import aileron_vortex_offsets
+from bayeslat.aero.indicial_exact import aileron_vortex_offsets
 
 #: the seed's implied Eq. 18 terms: C'' - C from its Tables 1 and 2
 SEED_OFFSETS = {n: seed_tables.TABLE2[n]["true"] - seed_tables.TABLE1_TRUE[n]

@@ -23,7 +23,7 @@ import _studykit as kit
 from bayeslat.paper import experiments as paper
 from bayeslat.aircraft import load_aircraft
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets
-from bayeslat.aero.indicial import aileron_vortex_offsets
+from bayeslat.aero.indicial_exact import aileron_vortex_offsets
 
 FACTORS = (1.0, 1.5, 2.0, 3.0, 4.0)
 ESTIMATED = (1.0, 2.0)            # the airplanes whose estimates are computed

@@ -18,16 +18,15 @@ from bayeslat.aero.forms import (
     SidewashBetaForm,
     steady_value,
 )
-from bayeslat.aero.indicial import (
+from bayeslat.aero.indicial import fit_indicial, unsteady_forms
+from bayeslat.aero.indicial_exact import (
     aileron_sidewash_offset,
     aileron_vortex_offsets,
     calibrate_aileron_effectiveness,
     exact_responses,
     fin_buildup_form,
-    fit_indicial,
     sampled_time_grid,
     steady_values,
-    unsteady_forms,
 )
 from bayeslat.aero.vortex import VortexGeometry
 

@@ -1,6 +1,7 @@
-"""Figures of the vortex systems (seed Fig. 1) and of the indicial fits (seed Figs. 2-4).
+"""Figures of the vortex systems (the paper's Fig. 1) and of the indicial fits (Figs. 2-4).
 
-Plotting only: the numbers come from :mod:`bayeslat.aero.vortex` and :mod:`bayeslat.aero.indicial`.
+Plotting only: the numbers come from :mod:`bayeslat.aero.vortex` and the fits of
+:mod:`bayeslat.aero.indicial`.
 Every function returns a :class:`matplotlib.figure.Figure` (built without pyplot, so
 nothing is ever shown) and accepts ``fig=`` to draw into an existing one.
 """
@@ -48,7 +49,7 @@ def plot_vortex_system(aircraft: Aircraft | str, system: str = "sideslip", t: fl
     ----------
     aircraft : Aircraft or str
     system : {"sideslip", "aileron"}
-        Seed Fig. 1a (wing started at sideslip ``beta``, drawn exaggerated by default so
+        The paper's Fig. 1a (wing started at sideslip ``beta``, drawn exaggerated by default so
         the turned wake shows) or Fig. 1b (full-span aileron ``delta_a``).
     t : float
         Time after the step, s (the trailing legs are u t / 2 long); ``inf`` draws the
@@ -119,7 +120,7 @@ def plot_indicial_fit(response: str, aircraft=("navion", "navion-sweep30"),
                       fig: Figure | None = None) -> Figure:
     """Exact (Biot-Savart) vs fitted indicial response, one panel per airplane.
 
-    ``response`` "sigma_beta" is seed Fig. 2 (Eq. 1), "sigma_aileron" Fig. 3 (Eq. 2),
+    ``response`` "sigma_beta" is the paper's Fig. 2 (Eq. 1), "sigma_aileron" Fig. 3 (Eq. 2),
     "eps_aileron" Fig. 4 (Eq. 3); the default airplanes have Lambda = 0 and 30 deg. The
     shaded band is the region excluded from the fit (near the origin; for Eq. 3 also the
     starting vortex passing under R1).
