@@ -51,7 +51,8 @@ def load_twin_otter(path: str | Path) -> tuple[FlightData, Aircraft]:
     Parameters
     ----------
     path : str or Path
-        A SIDPAC flight-data file (``fdata`` samples x 90, column map in the data README).
+        A SIDPAC flight-data file (``fdata``: samples x 90 channels in SIDPAC's column
+        order; the labels and units in ``fds``, where present, are checked).
 
     Returns
     -------
@@ -114,7 +115,7 @@ def load_twin_otter(path: str | Path) -> tuple[FlightData, Aircraft]:
 def _check_sidpac_layout(fds: object, source: str) -> None:
     labels, units = getattr(fds, "varlab", None), getattr(fds, "varunits", None)
     if labels is None or units is None:
-        return  # nothing to check against; the README's column map is trusted
+        return  # no labels to check against: SIDPAC's column order is assumed
     for number, (label, unit) in _SIDPAC_LAYOUT.items():
         try:
             found = (str(labels[number - 1]).strip(), str(units[number - 1]).strip())
