@@ -21,10 +21,10 @@ from importlib import import_module
 __version__ = "0.1.0"
 
 _WHERE = {
-    "read_flight_data": "bayeslat.data.flightdata",
-    "write_flight_data": "bayeslat.data.flightdata",
-    "FlightData": "bayeslat.data.flightdata",
-    "load_twin_otter": "bayeslat.data.flightdata",
+    "read_flight_data": "bayeslat.data.io",
+    "write_flight_data": "bayeslat.data.io",
+    "FlightData": "bayeslat.data.record",
+    "load_twin_otter": "bayeslat.data.sidpac",
     "FrequencyData": "bayeslat.data.frequency",
     "load_aircraft": "bayeslat.aircraft",
     "Aircraft": "bayeslat.aircraft",
@@ -34,9 +34,11 @@ _WHERE = {
     "fit": "bayeslat.inference.mle",
     "FitResult": "bayeslat.inference.mle",
     "equation_error_start": "bayeslat.inference.mle",
-    "sample": "bayeslat.inference.posterior",
+    "sample": "bayeslat.inference.sampler",
     "Posterior": "bayeslat.inference.posterior",
-    "diagnose": "bayeslat.loop.diagnose",
+    "diagnose": "bayeslat.loop.loop",
+    "LoopSettings": "bayeslat.loop.loop",
+    "estimate": "bayeslat.inference.estimate",
     "simulate_flight": "bayeslat.sim.simulate",
     "add_noise": "bayeslat.sim.simulate",
     "BayeslatError": "bayeslat.errors",

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bayeslat.data.flightdata import FlightData
+from bayeslat.data.record import FlightData
 from bayeslat.data.fourier import endpoint_detrend, fourier_transform, natural_grid, uniform_grid
 from bayeslat.errors import DataError
 

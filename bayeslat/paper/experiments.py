@@ -20,9 +20,9 @@ import numpy as np
 
 from bayeslat.aircraft import load_aircraft
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
-from bayeslat.data.flightdata import FlightData
-from bayeslat.data.frequency import FrequencyData
+from bayeslat.data.record import FlightData
 from bayeslat.inference.likelihood import Likelihood
+from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.mle import FitResult, equation_error_start, fit
 from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import add_noise, simulate_flight
@@ -298,7 +298,8 @@ def posterior_cases(settings: StudySettings = StudySettings(), *, noise: float =
 
     Returns {case: (FitResult, PosteriorResult)} plus "data": the FrequencyData used.
     """
-    from bayeslat.inference.posterior import Posterior, sample
+    from bayeslat.inference.posterior import Posterior
+    from bayeslat.inference.sampler import sample
 
     data = simulate_truth(settings, noise=noise, seed=seed, input=input, clean=clean)
     fdata = FrequencyData.from_flight(data, settings.band)

@@ -68,7 +68,7 @@ import warnings
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", FutureWarning)
     import arviz as az
-from bayeslat.inference.posterior import load_netcdf
+from bayeslat.inference.arviz_io import load_netcdf
 
 idata = load_netcdf(work / "posterior.nc")
 az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
@@ -77,9 +77,9 @@ az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
 # ## The same in Python
 
 # %%
-from bayeslat.data.flightdata import read_flight_data
-from bayeslat.data.frequency import FrequencyData
+from bayeslat.data.io import read_flight_data
 from bayeslat.inference.likelihood import Likelihood
+from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.mle import equation_error_start, fit as mle_fit
 from bayeslat.model.lateral import LateralModel
 
