@@ -256,17 +256,15 @@ def _cmd_sample(args) -> int:
 
 def _cmd_diagnose(args) -> int:
     from bayeslat.atomic import check_writable
-    from bayeslat.loop.diagnose import diagnose
     from bayeslat.data.flightdata import read_flight_data
+    from bayeslat.loop.loop import LoopSettings, diagnose
 
     check_writable(args.output, args.force)
     if args.figure is not None:
         check_writable(args.figure, args.force)
     data, model, fdata, noise = _load_for_estimation(args)
     validate = read_flight_data(args.validate) if args.validate is not None else None
-    result = diagnose(data, model=model, validate=validate, band=fdata.band,
-                      step=fdata.settings["step_rad_s"], detrend=fdata.detrended,
-                      noise=noise)
+    result = diagnose(model, fdata, LoopSettings(noise=noise), flight=data, validate=validate)
     doc = result.to_json()
     _json_dump(doc, args.output, args.force)
     if args.figure is not None:

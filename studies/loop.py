@@ -1,5 +1,5 @@
 """Closing the loop on simulated data: an effect the model does not declare is traced from
-the residuals, added, refitted, and the error before/after reported (bayeslat.loop.diagnose).
+the residuals, added, refitted, and the error before/after reported (bayeslat.loop).
 
 Two undeclared effects, each on an estimation maneuver (input 'paper') validated on a
 second one (input '3211'), 5 % noise:
@@ -16,7 +16,10 @@ from dataclasses import replace
 import numpy as np
 
 import _studykit as kit
-from bayeslat.model.lateral import OUTPUT_NAMES
+from bayeslat.inference.likelihood import FrequencyData
+from bayeslat.loop.loop import diagnose
+from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
+from bayeslat.plots.diagnose import residual_spectra_figure
 from bayeslat.sim.simulate import add_noise, simulate_flight
 
 DELAY_S = 0.06
@@ -33,15 +36,16 @@ def delayed(data, output: str, tau: float):
     return replace(data, outputs=z, metadata=meta)
 
 
+def loop(s, estimation, validation):
+    """The loop with its default settings: base model III, the study's band."""
+    return diagnose(LateralModel(s.aircraft, "III"), FrequencyData.from_flight(estimation, s.band),
+                    flight=estimation, validate=validation)
+
+
 def run(out_dir, fast: bool = False) -> dict:
     """The loop on the two scenarios."""
     st = kit.Study("loop", "The diagnosis loop on simulated data with an undeclared effect",
                    out_dir, fast)
-    try:
-        from bayeslat.loop.diagnose import diagnose
-        from bayeslat.plots.diagnose import residual_spectra_figure
-    except ImportError as exc:
-        return st.not_available(f"bayeslat.loop.diagnose is not available yet ({exc})")
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, duration_s=s.duration, band_rad_s=s.band, noise="5 %",
                estimation_input="paper", validation_input="3211", base_model="III")
@@ -57,7 +61,7 @@ def run(out_dir, fast: bool = False) -> dict:
         est = replace(est, outputs=add_noise(est.outputs, NOISE, kit.NOISE_SEED))
         val = replace(val, outputs=add_noise(val.outputs, NOISE, 2))
     with st.timer("loop A"):
-        loop_a = diagnose(est, s.aircraft, "III", validate=val, band=s.band)
+        loop_a = loop(s, est, val)
     doc_a = _report(st, "A", f"{DELAY_S * 1000:.0f} ms lag of the {DELAYED} sensor (case III "
                     "data)", loop_a, residual_spectra_figure)
     effect = f"sensor_delay:{DELAYED}"
@@ -74,7 +78,7 @@ def run(out_dir, fast: bool = False) -> dict:
         est_b = kit.noisy(s, NOISE, kit.NOISE_SEED, "paper")
         val_b = kit.noisy(s, NOISE, 2, "3211")
     with st.timer("loop B"):
-        loop_b = diagnose(est_b, s.aircraft, "III", validate=val_b, band=s.band)
+        loop_b = loop(s, est_b, val_b)
     doc_b = _report(st, "B", "unsteady vortex aerodynamics (case I data, model III)", loop_b,
                     residual_spectra_figure)
     unsteady = {"aileron_vortex", "sidewash_lag", "fin_buildup"}

@@ -7,7 +7,7 @@ reference.json, and predict f1_014 with those estimates. bayeslat's aileron sign
 SIDPAC's negated (load_twin_otter negates the aileron channel), so our Clda, Cnda are
 compared with minus the published values. SIDPAC's bounds omit the factor 2 of the
 complex-Gaussian Fisher information: they are sqrt(2) times ours (docs/decisions.md).
-Then the diagnosis loop before/after, when bayeslat.loop.diagnose is there.
+Then the diagnosis loop before/after (bayeslat.paper.twin_otter).
 """
 
 from __future__ import annotations
@@ -23,7 +23,10 @@ import _studykit as kit
 from bayeslat.data.flightdata import load_twin_otter
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import equation_error_start, fit
+from bayeslat.loop.replay import time_histories
 from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
+from bayeslat.paper.twin_otter import twin_otter_loop
+from bayeslat.plots.diagnose import residual_spectra_figure, time_history_figure
 from bayeslat.plots.responses import plot_time_responses
 from bayeslat.sim.simulate import simulate
 
@@ -140,12 +143,6 @@ def _time_domain(data, aircraft, values: dict):
 
 
 def _loop(st: kit.Study, folder: Path) -> None:
-    try:
-        from bayeslat.loop.diagnose import twin_otter_loop
-        from bayeslat.plots.diagnose import residual_spectra_figure
-    except ImportError as exc:
-        st.text(f"The diagnosis loop on the Twin Otter: not available ({exc}).")
-        return
     with st.timer("loop"):
         loop = twin_otter_loop(folder)
     doc = loop.to_json()
@@ -167,10 +164,6 @@ def _loop(st: kit.Study, folder: Path) -> None:
     st.figure("loop_residuals", residual_spectra_figure(loop),
               "Residual spectra of f1_017 before and after the loop (dashed: noise level; "
               "shaded: structure left unexplained).", dpi=70)
-    from bayeslat.loop.diagnose import time_histories
-    from bayeslat.data.flightdata import load_twin_otter
-    from bayeslat.plots.diagnose import time_history_figure
-
     for maneuver, role in (("017", "analysed"), ("014", "validation")):
         data, aircraft = load_twin_otter(Path(folder) / f"totter_f1_{maneuver}_data.mat")
         st.figure(f"loop_f1_{maneuver}", time_history_figure(

@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 
 from bayeslat.aircraft import load_aircraft
-from bayeslat.loop.diagnose import (LoopResult, _ScaledIndicial, band_scan,
-                               band_limited_time_series, coherence_scan, diagnose,
-                               simulate_model, time_histories, twin_otter_loop, whiteness_test)
+from bayeslat.loop.loop import LoopSettings, diagnose
+from bayeslat.loop.replay import ScaledIndicial, simulate_model, time_histories
+from bayeslat.loop.report import LoopResult
+from bayeslat.loop.residual_tests import (band_limited_time_series, band_scan, coherence_scan,
+                                          whiteness_test)
+from bayeslat.paper.twin_otter import twin_otter_loop
 from bayeslat.model.effects import compose, make_effect, make_likelihood
 from bayeslat.data.flightdata import FlightData
 from bayeslat.aero.forms import steady_value
@@ -42,6 +45,15 @@ def _flight(z, u, source="test"):
     return FlightData(t=t, outputs=z, inputs=u, metadata={"aircraft": AC}, source=source)
 
 
+def run_loop(data, model, band=(0.1, 10.0), step=None, *, time_domain=True, validate=None):
+    """The loop on a record with the default settings (time-domain replay if asked)."""
+    if isinstance(model, str):
+        model = LateralModel(model, "III")
+    fdata = FrequencyData.from_flight(data, band, step=step)
+    return diagnose(model, fdata, LoopSettings(), flight=data if time_domain else None,
+                    validate=validate)
+
+
 def _forms(sidewash: float, aileron: float | None):
     """Indicial functions with the sidewash lag scaled, and the aileron terms scaled
     (``aileron=None``: steady aileron terms only, which a case III fit absorbs)."""
@@ -49,16 +61,16 @@ def _forms(sidewash: float, aileron: float | None):
     keep = None if aileron is None else 0.0
 
     def scaled(form, scale):
-        return _ScaledIndicial(form, steady_value(form) if keep is None else keep, scale)
+        return ScaledIndicial(form, steady_value(form) if keep is None else keep, scale)
 
     return dataclasses.replace(
-        f, sidewash_beta=_ScaledIndicial(f.sidewash_beta, steady_value(f.sidewash_beta), sidewash),
+        f, sidewash_beta=ScaledIndicial(f.sidewash_beta, steady_value(f.sidewash_beta), sidewash),
         sidewash_aileron=scaled(f.sidewash_aileron, 0.0 if aileron is None else aileron),
         downwash_aileron=scaled(f.downwash_aileron, 0.0 if aileron is None else aileron))
 
 
 def effect_data(kind: str, seed: int):
-    """(data, base model, effect name, {parameter prefix: true value}, diagnose kwargs)."""
+    """(data, base model, effect name, {parameter prefix: true value}, grid kwargs of loop)."""
     rng = np.random.default_rng(seed)
     ac = load_aircraft(AC)
     u = make_input("paper", t)
@@ -159,7 +171,7 @@ KINDS = [("sensor_delay", 1), ("sensor_delay", 2), ("input_delay", 0), ("input_d
 @pytest.mark.parametrize("kind,seed", KINDS)
 def test_loop_names_the_undeclared_effect_and_estimates_it(kind, seed):
     data, base, name, truth, kw = effect_data(kind, seed)
-    result = diagnose(data, model=base, **kw)
+    result = run_loop(data, base, **kw)
     _check_found(result, name, truth)
     doc = result.to_json()
     assert doc["added"][0]["effect"] == name
@@ -175,7 +187,7 @@ def test_loop_finds_each_kind_over_seeds(kind):
     seeds = range(10, 20)
     for seed in seeds:
         data, base, name, truth, kw = effect_data(kind, seed)
-        result = diagnose(data, model=base, time_domain=False, **kw)
+        result = run_loop(data, base, time_domain=False, **kw)
         if result.added and result.added[0] == name:
             est = result.effect_estimate(name)
             found += all(abs(est[k][0] - v) <= 3 * est[k][1]
@@ -189,7 +201,7 @@ def _false_alarms(seeds):
     accepted = []
     for seed in seeds:
         data = simulate_flight(AC, input="paper", case="III", noise=NOISE, seed=seed)
-        result = diagnose(data, AC, "III", time_domain=False)
+        result = run_loop(data, AC, time_domain=False)
         if result.added:
             accepted.append((seed, result.added))
     return accepted
@@ -228,8 +240,7 @@ def _structural_mode_data(seed, wn=13.5, zeta=0.03, gain=1.0):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_effect_outside_the_catalogue_is_reported_not_explained_away(seed):
     wn = 13.5
-    result = diagnose(_structural_mode_data(seed, wn), AC, "III", band=(0.1, 20.0),
-                      time_domain=False)
+    result = run_loop(_structural_mode_data(seed, wn), AC, band=(0.1, 20.0), time_domain=False)
     assert result.added == ()
     assert result.verdict == "unexplained structure remains"
     outputs = {u["output"] for u in result.unexplained}
@@ -242,7 +253,7 @@ def test_effect_outside_the_catalogue_is_reported_not_explained_away(seed):
 def test_case_I_data_from_the_case_III_model_finds_the_unsteady_terms():
     ac = load_aircraft(AC)
     data = simulate_flight(ac, input="paper", case="I", noise=NOISE, seed=5)
-    result = diagnose(data, ac, "III", time_domain=False)
+    result = run_loop(data, LateralModel(ac, "III"), time_domain=False)
     assert set(result.added) & {"sidewash_lag", "aileron_vortex"}
     assert set(result.added) <= {"sidewash_lag", "aileron_vortex", "fin_buildup"}
     shifts = result.parameter_shifts()
@@ -271,7 +282,7 @@ def test_loop_json_follows_interfaces_and_is_strict_json():
     z = second.outputs.copy()
     z[:, i] = np.interp(second.t - tau, second.t, z[:, i], left=0.0)
     second = dataclasses.replace(second, outputs=z)
-    result = diagnose(data, model=base, validate=second)
+    result = run_loop(data, base, validate=second)
     doc = json.loads(json.dumps(result.to_json(), allow_nan=False))
     assert set(doc) >= {"before", "candidates", "added", "after", "validation", "verdict",
                         "unexplained"}
@@ -358,7 +369,7 @@ def test_time_domain_model_matches_the_frequency_domain_one():
 
 def test_residual_analysis_of_a_good_fit_is_clean():
     data = simulate_flight(AC, input="paper", case="III", noise=NOISE, seed=7)
-    result = diagnose(data, AC, "III", time_domain=False)
+    result = run_loop(data, AC, time_domain=False)
     assert result.verdict == "no significant residual structure"
     assert result.unexplained == ()
     a = result.analysis_after
@@ -374,7 +385,7 @@ def test_figures_of_the_loop():
 
     matplotlib.use("Agg")
     data, base, name, truth, kw = effect_data("sensor_delay", 4)
-    result = diagnose(data, model=base, time_domain=False)
+    result = run_loop(data, base, time_domain=False)
     fig = residual_spectra_figure(result)
     assert isinstance(fig, Figure) and len(fig.axes) == 5
     fig = time_history_figure(time_histories(result, data), title="test")

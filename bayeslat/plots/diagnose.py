@@ -1,7 +1,7 @@
 """Figures of the diagnosis loop: residual spectra before and after, time histories.
 
-Plotting only: every number comes from :mod:`bayeslat.loop.diagnose` (the residual analyses of
-a :class:`~bayeslat.loop.diagnose.LoopResult`, or :func:`~bayeslat.loop.diagnose.time_histories`).
+Plotting only: every number comes from :mod:`bayeslat.loop` (the residual analyses of a
+:class:`~bayeslat.loop.report.LoopResult`, or :func:`~bayeslat.loop.replay.time_histories`).
 Each function returns its :class:`matplotlib.figure.Figure` (built without pyplot) and
 accepts ``fig=`` to draw into.
 """
@@ -50,7 +50,7 @@ def residual_spectra_figure(result, *, fig: Figure | None = None) -> Figure:
 
 
 def time_history_figure(histories: dict, *, title: str = "", fig: Figure | None = None) -> Figure:
-    """Measured and simulated outputs before and after (``diagnose.time_histories``)."""
+    """Measured and simulated outputs before and after (from ``replay.time_histories``)."""
     fig = _figure(fig, figsize=(7.5, 9.0))
     axes = fig.subplots(len(OUTPUT_NAMES), 1, sharex=True)
     t = histories["t"]

@@ -50,22 +50,21 @@ validation = lagged(simulate_flight("navion-sweep30", input="3211", case="III",
                                     duration=duration), "p", 0.06, 2)
 
 # %%
-try:
-    from bayeslat.loop.diagnose import diagnose
-    from bayeslat.plots.diagnose import residual_spectra_figure
-except ImportError as exc:
-    diagnose = None
-    print(f"the diagnosis loop is not available in this version ({exc})")
+from bayeslat.inference.likelihood import FrequencyData
+from bayeslat.loop.loop import diagnose
+from bayeslat.model.lateral import LateralModel
+from bayeslat.plots.diagnose import residual_spectra_figure
 
-if diagnose is not None:
-    loop = diagnose(estimation, "navion-sweep30", "III", validate=validation)
-    doc = loop.to_json()
-    print("verdict:", doc["verdict"])
-    for effect in doc["added"]:
-        print("added:", effect["effect"], effect["parameters"])
-    for line in doc.get("history", []):
-        print(line)
-    show(residual_spectra_figure(loop))
+model = LateralModel("navion-sweep30", "III")
+loop = diagnose(model, FrequencyData.from_flight(estimation), flight=estimation,
+                validate=validation)
+doc = loop.to_json()
+print("verdict:", doc["verdict"])
+for effect in doc["added"]:
+    print("added:", effect["effect"], effect["parameters"])
+for line in doc.get("history", []):
+    print(line)
+show(residual_spectra_figure(loop))
 
 # %% [markdown]
 # ## The seed's own missing effect
@@ -73,11 +72,10 @@ if diagnose is not None:
 # as the base: the loop should find the aileron vortex terms.
 
 # %%
-if diagnose is not None:
-    data = simulate_flight("navion-sweep30", input="paper", case="I", noise=0.05, seed=1,
-                           duration=duration)
-    loop = diagnose(data, "navion-sweep30", "III")
-    doc = loop.to_json()
-    print("verdict:", doc["verdict"])
-    for effect in doc["added"]:
-        print("added:", effect["effect"], effect["parameters"])
+data = simulate_flight("navion-sweep30", input="paper", case="I", noise=0.05, seed=1,
+                       duration=duration)
+loop = diagnose(model, FrequencyData.from_flight(data), flight=data)
+doc = loop.to_json()
+print("verdict:", doc["verdict"])
+for effect in doc["added"]:
+    print("added:", effect["effect"], effect["parameters"])

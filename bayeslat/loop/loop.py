@@ -1,0 +1,217 @@
+"""Closing the loop: residual -> the effect the model lacks -> refit -> error before and after.
+
+:func:`diagnose` fits the base model, tests its residuals
+(:mod:`bayeslat.loop.residual_tests`), ranks the candidate effects of the catalogue by
+their score statistic, refits the best few and accepts one effect at a time by the
+likelihood-ratio test with the backward check (:mod:`bayeslat.loop.selection`), until
+nothing significant is left; it then reports log-likelihood, residual RMS in the frequency
+and (replayed, :mod:`bayeslat.loop.replay`) time domains, parameter shifts with bounds,
+the prediction error on a second maneuver (:mod:`bayeslat.loop.validation`), the verdict,
+and where unexplained structure remains (:class:`~bayeslat.loop.report.LoopResult`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from scipy import stats
+
+from bayeslat.data.flightdata import FlightData
+from bayeslat.errors import DataError
+from bayeslat.inference.likelihood import FrequencyData
+from bayeslat.loop.replay import time_domain_residuals
+from bayeslat.loop.report import LoopResult
+from bayeslat.loop.residual_tests import ResidualAnalysis, analyse_residuals, rms
+from bayeslat.loop.selection import (Candidate, FitState, Selection, coloured_ratio,
+                                     effect_estimate, finite_or_none, vuong_statistic)
+from bayeslat.loop.validation import on_the_same_grid, validation_report
+from bayeslat.model.effects import Effect, candidate_effects, make_effect
+from bayeslat.model.lateral import LateralModel
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How :func:`diagnose` searches; every field has the default shown."""
+
+    #: noise covariance form of the likelihood: "diagonal" (independent output noise),
+    #: "full" (the Hermitian cross-spectral matrix) or "sidpac" (SIDPAC's weighting)
+    noise: str = "diagonal"
+    #: catalogue kinds to consider (None: all kinds of :mod:`bayeslat.model.effects`)
+    kinds: tuple[str, ...] | None = None
+    #: explicit effect names instead of the catalogue's (None: the catalogue's offer)
+    candidates: tuple[str, ...] | None = None
+    #: family-wise false-alarm level per step, and of the residual-structure tests
+    alpha: float = 0.01
+    #: candidates refitted per step (those with the smallest score p-values)
+    n_refit: int = 3
+    #: at most this many effects are added
+    max_effects: int = 4
+    #: called with one line of text per step (e.g. a print to stderr); None: silent
+    progress: Callable[[str], None] | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        for name in ("kinds", "candidates"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, tuple(value))
+
+
+def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = LoopSettings(),
+             *, flight: FlightData | None = None, validate: FlightData | None = None,
+             validate_aircraft=None) -> LoopResult:
+    """Residual -> effect -> refit -> before/after, on one maneuver (module docstring).
+
+    Parameters
+    ----------
+    model : LateralModel
+        The base model (its case, a_y form, held-fixed derivatives...).
+    data : FrequencyData
+        The maneuver to analyse, transformed (:meth:`FrequencyData.from_flight`).
+    settings : LoopSettings
+        How to search (noise form, candidates, alpha, refits per step, effects at most).
+    flight : FlightData, optional
+        The record ``data`` was transformed from. Given, the fits are also replayed in the
+        time domain: residual RMS on this record, and prediction error on ``validate``.
+    validate : FlightData, optional
+        A second maneuver: its prediction error before and after is reported, on the
+        band, grid and transform of ``data``.
+    validate_aircraft : Aircraft or str, optional
+        The airplane at the second maneuver's flight condition (default: the same).
+    """
+    if flight is not None and float(flight.t[-1] - flight.t[0]) != data.duration:
+        raise DataError(f"{flight.source}: the flight record lasts "
+                        f"{float(flight.t[-1] - flight.t[0]):g} s but the frequency data "
+                        f"{data.source} were transformed from {data.duration:g} s")
+    say = settings.progress or (lambda text: None)
+    sel = Selection(model, data, settings.noise, settings.alpha)
+    if settings.candidates is None:
+        names, skipped = candidate_effects(model, data, kinds=settings.kinds)
+    else:
+        names, skipped = list(settings.candidates), {}
+    pool = {n: make_effect(n, model.aircraft, base_case=model.case, forms=model.forms)
+            for n in names}
+    base = sel.fit(())
+    say(f"base model {base.label}: ln L = {base.log_likelihood:.2f}")
+    analysis_base = analyse_residuals(base.likelihood, base.result, alpha=settings.alpha)
+    state = base
+    records: list[Candidate] = []
+    history: list[str] = []
+    for step_no in range(1, settings.max_effects + 1):
+        present = {e.name for e in state.effects}
+        scored = []
+        for name in names:
+            if name in present:
+                continue
+            eff = pool[name]
+            lm, p, note = sel.score(state, eff)
+            rec = Candidate(name, step_no, len(eff.parameters), lm, p, not note, note)
+            records.append(rec)
+            scored.append(rec)
+        # rank by log p-value: large statistics underflow p to 0 and would tie
+        testable = sorted((r for r in scored if r.identifiable),
+                          key=lambda r: float(stats.chi2.logsf(r.statistic, r.n_parameters)))
+        if not testable:
+            break
+        n_tests = len(testable)
+        analysis_now = analyse_residuals(state.likelihood, state.result, alpha=settings.alpha)
+        best = None
+        passed = []
+        for rec in testable[:settings.n_refit]:
+            trial = _refit(sel, state, pool[rec.effect], rec, n_tests, analysis_now)
+            if trial is None:
+                continue
+            passed.append((rec, trial))
+            if best is None or (rec.lr_statistic - rec.threshold >
+                                best[0].lr_statistic - best[0].threshold):
+                best = (rec, trial)
+        if best is None:
+            say(f"step {step_no}: nothing significant (best score {testable[0].effect}, "
+                f"p = {testable[0].p_value:.2g})")
+            break
+        rec, chosen = best
+        for other, trial in passed:
+            if other is not rec:
+                z = vuong_statistic(chosen, trial)
+                if abs(z) < stats.norm.isf(settings.alpha / 2):
+                    rec.alternatives.append({"effect": other.effect, "vuong_z": z})
+        state = chosen
+        rec.accepted = True
+        history.append(f"step {step_no}: added {rec.effect} (2 dlnL = {rec.lr_statistic:.1f} "
+                       f"> {rec.threshold:.1f})" + "".join(
+                           f"; indistinguishable from {a['effect']} (Vuong z = {a['vuong_z']:.2f})"
+                           for a in rec.alternatives))
+        say(history[-1])
+        state, dropped = sel.backward(state, n_tests)
+        for line in dropped:
+            history.append(line)
+            say(line)
+    analysis_final = analyse_residuals(state.likelihood, state.result, alpha=settings.alpha)
+    final_names = {e.name for e in state.effects}
+    for rec in records:
+        rec.accepted = rec.accepted and rec.effect in final_names
+    verdict, unexplained = _verdict(state, analysis_final)
+    time_before = time_after = None
+    if flight is not None:
+        time_before = rms(time_domain_residuals(base.model, flight))
+        time_after = rms(time_domain_residuals(state.model, flight))
+    validation = None
+    if validate is not None:
+        validation = validation_report({"before": base, "after": state}, validate,
+                                       on_the_same_grid(validate, data), validate_aircraft,
+                                       settings.noise, flight is not None)
+    return LoopResult(base, state, analysis_base, analysis_final, tuple(records), verdict,
+                      unexplained, time_before, time_after, validation,
+                      _settings_report(sel, settings, names), skipped, tuple(history))
+
+
+def _refit(sel: Selection, state: FitState, eff: Effect, rec: Candidate, n_tests: int,
+           analysis_now: ResidualAnalysis) -> FitState | None:
+    """Refit ``state`` + ``eff`` and fill ``rec``; the refit if it passes the LR test.
+
+    The LR is scaled by min(1, coloured ratio) when the refit leaves residual structure
+    (white residuals after the refit: the ratio is only estimation noise), and must also
+    pass without the flagged bands when localised structure persists before and after.
+    """
+    alpha = sel.alpha
+    trial = sel.fit(state.effects + (eff,), state.values)
+    rec.refit = True
+    rec.delta_log_likelihood = float(trial.log_likelihood - state.log_likelihood)
+    trial_analysis = analyse_residuals(trial.likelihood, trial.result, alpha=alpha)
+    ratio = coloured_ratio(trial, [p.name for p in eff.parameters])
+    rec.coloured_ratio = float(ratio)
+    factor = min(1.0, ratio) if trial_analysis.structured else 1.0
+    rec.lr_statistic = sel.lr_statistic(trial, state, factor)
+    rec.threshold = sel.threshold(rec.n_parameters, n_tests)
+    rec.estimate = {k: [v, finite_or_none(c)]
+                    for k, (v, c) in effect_estimate(trial.result, eff).items()}
+    passes = rec.lr_statistic > rec.threshold
+    if passes and analysis_now.bands and trial_analysis.bands:
+        passes, masked = sel.passes_without_bands(state, trial, trial_analysis, rec.threshold)
+        rec.masked_lr_statistic = masked
+    return trial if passes else None
+
+
+def _verdict(state: FitState, analysis: ResidualAnalysis) -> tuple[str, tuple[dict, ...]]:
+    """The verdict of the final fit and where unexplained structure remains."""
+    if analysis.structured:
+        return "unexplained structure remains", tuple(analysis.unexplained())
+    if state.effects:
+        return "explained", ()
+    return "no significant residual structure", ()
+
+
+def _settings_report(sel: Selection, settings: LoopSettings, names: list[str]) -> dict:
+    """LOOP.json ``settings``: the grid, noise form, levels and candidates of the run."""
+    data = sel.data
+    return {"band_rad_s": [float(data.band[0]), float(data.band[1])],
+            "n_frequencies": int(data.m),
+            "grid": ("natural 2*pi*k/T" if data.natural
+                     else f"uniform step {data.settings['step_rad_s']} rad/s"),
+            "detrended": bool(data.detrended), "noise_form": settings.noise,
+            "correlation_factor": sel.correlation_factor, "alpha": settings.alpha,
+            "n_refit": settings.n_refit,
+            "acceptance": "2 dlnL > max(k ln n, chi2_k^-1(1 - alpha/N)), n = "
+                          f"{sel.n_observations:.0f} real observations, "
+                          "N identifiable candidates",
+            "candidates": names}

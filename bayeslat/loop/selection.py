@@ -1,0 +1,328 @@
+"""Fit states and the statistics that choose an effect: score test, thresholds, LR, backward.
+
+The loop fits the base model, ranks every candidate of the catalogue
+(:mod:`bayeslat.model.effects`) by the score (Lagrange-multiplier) statistic
+LM = g' F^{-1} g at the base fit with the effect's parameters at their null value,
+g = 2 Re sum_k J_k^H S^{-1} v_k and F = 2 Re sum_k J_k^H S^{-1} J_k over the base and
+effect parameters (no refit per candidate; p-value from chi-square with the effect's
+number of parameters k), refits the best few and accepts the best refit whose likelihood
+ratio passes
+
+    2 dlnL > max(k ln n, chi2_k^{-1}(1 - alpha / N)),
+
+n = 2 m n_out real observations (BIC), N the number of identifiable candidates at this
+step (Bonferroni: family-wise false-alarm rate alpha per step). Both statistics carry the
+small-sample factor 1 - p/(2 m n_out) (:func:`small_sample_factor`). On a zoom grid
+(spacing d_omega < 2 pi/T) both statistics and n are multiplied by c = T d_omega / (2 pi),
+the fraction of independent Fourier values. When the refit still leaves residual
+structure, its LR is multiplied by min(1, Wald_coloured / Wald) for the effect's
+parameters (:func:`coloured_ratio`); where a localised band persists, the LR must also
+pass with each output's flagged band left out (:meth:`Selection.passes_without_bands`).
+Two passing candidates whose fits the data cannot tell apart (:func:`vuong_statistic`)
+are reported as indistinguishable; after each acceptance every earlier effect must still
+pass the same test against the model without it (:meth:`Selection.backward`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy import stats
+
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.inference.mle import FitResult, equation_error_start, fit
+from bayeslat.loop.residual_tests import (MAX_LAG, ResidualAnalysis, grid_correlation_factor,
+                                          independent_stride, n_lags)
+from bayeslat.model.effects import Effect, compose, make_likelihood, short_name
+from bayeslat.model.lateral import OUTPUT_NAMES, LateralModel
+
+
+@dataclass(frozen=True)
+class FitState:
+    """One fitted model: its effects, the model at the estimates, likelihood and fit."""
+
+    effects: tuple[Effect, ...]
+    model: LateralModel
+    likelihood: Likelihood
+    result: FitResult
+
+    @property
+    def values(self) -> dict[str, float]:
+        return dict(zip(self.result.names, self.result.values.tolist()))
+
+    @property
+    def log_likelihood(self) -> float:
+        return float(self.result.log_likelihood)
+
+    @property
+    def label(self) -> str:
+        return " + ".join([self.model.case] + [e.name for e in self.effects])
+
+
+def start_values(likelihood: Likelihood, values: dict[str, float]) -> np.ndarray:
+    """theta of ``likelihood`` from ``values`` by name, its own start where a name is new."""
+    return np.array([values.get(n, v) for n, v in zip(likelihood.names, likelihood.theta0)])
+
+
+def finite_or_none(x):
+    """float(x), or None for None and non-finite values (strict JSON)."""
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def effect_estimate(result: FitResult, effect: Effect) -> dict[str, tuple[float, float]]:
+    """{short parameter name: (value, crb)} of an effect's parameters in a fit."""
+    return {short_name(p.name): (result.value(p.name), result.bound(p.name))
+            for p in effect.parameters}
+
+
+@dataclass
+class Candidate:
+    """One candidate effect at one step of the loop."""
+
+    effect: str
+    step: int
+    n_parameters: int
+    statistic: float = 0.0
+    p_value: float = 1.0
+    identifiable: bool = True
+    note: str = ""
+    refit: bool = False
+    delta_log_likelihood: float | None = None
+    lr_statistic: float | None = None
+    threshold: float | None = None
+    masked_lr_statistic: float | None = None
+    coloured_ratio: float | None = None
+    accepted: bool = False
+    estimate: dict | None = None
+    alternatives: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        out = {"effect": self.effect, "step": self.step, "n_parameters": self.n_parameters,
+               "statistic": self.statistic, "p_value": self.p_value,
+               "delta_log_likelihood": self.delta_log_likelihood,
+               "accepted": self.accepted, "identifiable": self.identifiable}
+        if self.refit:
+            out.update({"lr_statistic": self.lr_statistic, "threshold": self.threshold,
+                        "coloured_ratio": self.coloured_ratio})
+            if self.masked_lr_statistic is not None:
+                out["lr_statistic_without_unexplained_band"] = self.masked_lr_statistic
+            out["estimate"] = self.estimate
+        if self.alternatives:
+            out["indistinguishable_from"] = self.alternatives
+        if self.note:
+            out["note"] = self.note
+        return out
+
+
+#: efficient information below this fraction of the raw information: "absorbed"
+ABSORBED = 1e-6
+
+
+def small_sample_factor(likelihood: Likelihood) -> float:
+    """1 - p / (2 m n_out): the noise covariance comes from the same residuals, and each of
+    the p real parameters (model and boundary nuisance) takes one of the 2 m n_out real
+    degrees of freedom, so S is low and chi-square statistics high by about this factor."""
+    n_real = 2 * likelihood.data.m * len(OUTPUT_NAMES)
+    return max(0.5, 1.0 - likelihood.n / n_real)
+
+
+def score_test(state: FitState, effect: Effect, data: FrequencyData, noise: str,
+               correlation_factor: float = 1.0) -> tuple[float, float, str]:
+    """Score (LM) statistic of ``effect`` at the fit ``state``, its parameters at null.
+
+    Returns (LM, p-value, note); a note says why an effect is not identifiable (no
+    sensitivity on these data, or absorbed exactly by the free parameters), and the
+    statistic is then 0 with p-value 1.
+    """
+    model = compose(state.model, [effect])
+    L = make_likelihood(model, data, noise=noise)
+    theta = start_values(L, state.values)
+    own = [L.names.index(p.name) for p in effect.parameters]
+    theta[own] = effect.null
+    v, J = L.residuals_and_jacobian(theta)
+    Sinv = np.linalg.inv(state.result.noise_covariance)
+    g = 2 * np.real(np.einsum("kip,ij,kj->p", J.conj(), Sinv, v))
+    F = 2 * np.real(np.einsum("kip,ij,kjq->pq", J.conj(), Sinv, J))
+    diag = np.diag(F)
+    if np.any(diag[own] <= 1e-14 * max(diag.max(), 1e-300)):
+        return 0.0, 1.0, "no sensitivity on these data"
+    informative = np.flatnonzero(diag > 1e-14 * diag.max())
+    scale = 1 / np.sqrt(diag[informative])
+    Fs = F[np.ix_(informative, informative)] * np.outer(scale, scale)
+    gs = g[informative] * scale
+    pos = [int(np.flatnonzero(informative == i)[0]) for i in own]
+    rest = [i for i in range(informative.size) if i not in pos]
+    Fee = Fs[np.ix_(pos, pos)]
+    if rest:
+        Fer = Fs[np.ix_(pos, rest)]
+        Frr = Fs[np.ix_(rest, rest)]
+        efficient = Fee - Fer @ np.linalg.lstsq(Frr, Fer.T, rcond=1e-13)[0]
+    else:
+        efficient = Fee
+    smallest = float(np.min(np.linalg.eigvalsh((efficient + efficient.T) / 2)))
+    if smallest < ABSORBED:
+        return 0.0, 1.0, (f"absorbed by the free parameters (efficient information "
+                          f"{smallest:.1e} of its own)")
+    step = np.linalg.lstsq(Fs, gs, rcond=1e-13)[0]
+    lm = float(gs @ step) * correlation_factor * small_sample_factor(L)
+    return lm, float(stats.chi2.sf(lm, len(own))), ""
+
+
+def coloured_ratio(state: FitState, names: Sequence[str], max_lag: int = MAX_LAG) -> float:
+    """How much coloured residuals shrink the evidence for parameters ``names`` of a fit.
+
+    The Wald statistic of ``names`` with the coloured-residual covariance
+    F^{-1} B F^{-1} (Morelli & Klein; B = 2 Re sum_{k,l} J_k^H S^{-1} R_{k-l} S^{-1} J_l with
+    the residual autocorrelation R across frequency, Bartlett-tapered up to ``max_lag``)
+    over the ordinary Wald statistic with F^{-1}. About 1 for white residuals; below 1 when
+    residual structure the fit leaves in place inflates the ordinary statistic.
+    """
+    L, res = state.likelihood, state.result
+    v, J = L.residuals_and_jacobian(res.values)
+    Sinv = np.linalg.inv(res.noise_covariance)
+    m = v.shape[0]
+    lags = n_lags(m, max_lag)
+    W = np.einsum("ij,kjp->kip", Sinv, J)
+    B = np.zeros((J.shape[2], J.shape[2]))
+    for lag in range(-lags, lags + 1):
+        a = slice(max(0, lag), m + min(0, lag))
+        b = slice(max(0, -lag), m - max(0, lag))
+        R = np.einsum("ki,kj->ij", v[a], v[b].conj()) / m
+        B += (1 - abs(lag) / (lags + 1)) * 2 * np.real(
+            np.einsum("kip,ij,kjq->pq", W[a].conj(), R, W[b]))
+    cov = res.covariance
+    idx = [res.names.index(n) for n in names]
+    good = np.isfinite(np.diag(cov))
+    if not np.all(good[idx]):
+        return 1.0
+    keep = np.flatnonzero(good)
+    C = cov[np.ix_(keep, keep)]
+    Bk = B[np.ix_(keep, keep)]
+    pos = [int(np.flatnonzero(keep == i)[0]) for i in idx]
+    V = C[np.ix_(pos, pos)]
+    Vc = (C @ Bk @ C)[np.ix_(pos, pos)]
+    x = res.values[idx]
+    wald = float(x @ np.linalg.solve(V, x))
+    wald_c = float(x @ np.linalg.lstsq(Vc, x, rcond=1e-13)[0])
+    if wald <= 0:
+        return 1.0
+    return wald_c / wald
+
+
+def vuong_statistic(a: FitState, b: FitState) -> float:
+    """Vuong's z for two non-nested fits on the same data (positive: ``a`` fits better).
+
+    z = sum_k d_k / (sqrt(m) sd(d)), d_k the difference of the per-frequency
+    log-likelihoods at each fit's own estimates and noise covariance; |z| below the
+    normal quantile means the data cannot tell the two effects apart.
+    """
+    la = a.likelihood.per_frequency_loglike(a.result.values, a.result.noise_covariance)
+    lb = b.likelihood.per_frequency_loglike(b.result.values, b.result.noise_covariance)
+    d = la - lb
+    sd = float(np.std(d))
+    if sd <= 0:
+        return 0.0
+    return float(np.sum(d) / (math.sqrt(d.size) * sd))
+
+
+def acceptance_threshold(k: int, n_candidates: int, n_observations: float,
+                         alpha: float) -> float:
+    """max(k ln n, chi2_k quantile at 1 - alpha/N): BIC and a Bonferroni-corrected LR test."""
+    bic = k * math.log(max(n_observations, 2.0))
+    lr = float(stats.chi2.isf(alpha / max(n_candidates, 1), k))
+    return max(bic, lr)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The fits and tests of one loop run: base model, data, noise form and family-wise alpha.
+
+    Every fit composes ``base`` with a tuple of effects and fits it on ``data`` with the
+    ``noise`` form of the likelihood; every test runs at level ``alpha``.
+    """
+
+    base: LateralModel
+    data: FrequencyData
+    noise: str
+    alpha: float
+
+    @property
+    def correlation_factor(self) -> float:
+        """c = T d_omega / (2 pi) <= 1 of the data's grid (:func:`grid_correlation_factor`)."""
+        return grid_correlation_factor(self.data)
+
+    @property
+    def n_observations(self) -> float:
+        """n = c 2 m n_out: the independent real observations (BIC's n)."""
+        return self.correlation_factor * 2 * self.data.m * len(OUTPUT_NAMES)
+
+    def fit(self, effects: Sequence[Effect], start: dict[str, float] | None = None,
+            S: np.ndarray | None = None, mask: np.ndarray | None = None) -> FitState:
+        """Fit base + ``effects``: from ``start`` by name (None: the equation-error start),
+        at a fixed noise covariance ``S`` if given, with residuals weighted by ``mask``."""
+        model = compose(self.base, effects)
+        L = make_likelihood(model, self.data, noise=self.noise, mask=mask)
+        theta0 = equation_error_start(L) if start is None else start_values(L, start)
+        result = fit(L, theta0, S=S)
+        fitted = model.with_parameters(**{n: result.value(n) for n in model.param_names})
+        return FitState(tuple(effects), fitted, L, result)
+
+    def score(self, state: FitState, effect: Effect) -> tuple[float, float, str]:
+        """:func:`score_test` of ``effect`` at ``state`` on these data."""
+        return score_test(state, effect, self.data, self.noise, self.correlation_factor)
+
+    def lr_statistic(self, larger: FitState, smaller: FitState, factor: float = 1.0) -> float:
+        """2 (ln L_larger - ln L_smaller) c ``factor`` (1 - p/(2 m n_out)), p of ``larger``."""
+        return float(2 * (larger.log_likelihood - smaller.log_likelihood)
+                     * self.correlation_factor * factor
+                     * small_sample_factor(larger.likelihood))
+
+    def threshold(self, k: int, n_candidates: int) -> float:
+        """:func:`acceptance_threshold` for k parameters among ``n_candidates``."""
+        return acceptance_threshold(k, n_candidates, self.n_observations, self.alpha)
+
+    def passes_without_bands(self, state: FitState, trial: FitState, after: ResidualAnalysis,
+                             threshold: float) -> tuple[bool, float]:
+        """Localised structure the candidate leaves in place: the LR must hold without it.
+
+        The residuals of each output in its own flagged bands of ``after`` (the trial's
+        analysis) are left out (a 0/1 mask), both ``state`` and ``trial`` are refitted at
+        the noise covariance of the full-band ``state`` fit (a likelihood ratio with known
+        noise), and that LR must pass ``threshold``. Returns (passes, LR).
+        """
+        mask = np.ones((self.data.m, len(OUTPUT_NAMES)))
+        stride = independent_stride(after.correlation_factor)
+        for b in after.bands:
+            mask[min(b.bins):max(b.bins) + stride, OUTPUT_NAMES.index(b.output)] = 0.0
+        S = state.result.noise_covariance
+        base_sub = self.fit(state.effects, state.values, S, mask)
+        trial_sub = self.fit(trial.effects, trial.values, S, mask)
+        lr = self.lr_statistic(trial_sub, base_sub)
+        return lr > threshold, lr
+
+    def backward(self, state: FitState, n_candidates: int) -> tuple[FitState, list[str]]:
+        """Drop earlier effects that are no longer significant given the later ones.
+
+        Each effect but the last added must still pass the acceptance test against the
+        model without it; the first that fails is dropped and the check starts over.
+        Returns the final state and one message per dropped effect.
+        """
+        dropped: list[str] = []
+        changed = True
+        while changed and len(state.effects) > 1:
+            changed = False
+            for eff in state.effects[:-1]:
+                rest = tuple(e for e in state.effects if e is not eff)
+                without = self.fit(rest, state.values)
+                lr = self.lr_statistic(state, without)
+                threshold = self.threshold(len(eff.parameters), n_candidates)
+                if lr <= threshold:
+                    dropped.append(f"dropped {eff.name}: no longer significant "
+                                   f"(2 dlnL = {lr:.1f} <= {threshold:.1f})")
+                    state = without
+                    changed = True
+                    break
+        return state, dropped

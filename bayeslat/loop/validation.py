@@ -1,0 +1,71 @@
+"""Prediction error of fitted models on a second maneuver, and the whitening it uses.
+
+Each fit's model, at its estimates (and at the second maneuver's flight condition when
+that differs), predicts the second maneuver; only the boundary nuisance parameters are
+refitted (they are linear in the residuals: one whitened least-squares solve).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bayeslat.data.flightdata import FlightData
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
+from bayeslat.loop.replay import at_flight_condition, measured_from_trim, time_domain_residuals
+from bayeslat.loop.residual_tests import per_output, rms
+from bayeslat.loop.selection import FitState
+from bayeslat.model.effects import make_likelihood
+
+
+def whitening(S: np.ndarray) -> np.ndarray:
+    """W with W^H W = S^{-1}, so that |W v|^2 = v^H S^{-1} v (W upper triangular)."""
+    return np.linalg.cholesky(np.linalg.inv(S)).conj().T
+
+
+def on_the_same_grid(data: FlightData, like: FrequencyData) -> FrequencyData:
+    """``data`` transformed on the band, grid, detrending and Fourier method of ``like``."""
+    step = None if like.natural else like.settings["step_rad_s"]
+    return FrequencyData.from_flight(data, like.band, step=step, detrend=like.detrended,
+                                     method=like.settings.get("method", "spline"))
+
+
+def predict_residuals(L: Likelihood, S: np.ndarray) -> np.ndarray:
+    """Residuals of a model at fixed parameters, only the boundary nuisance fitted (linear)."""
+    theta = L.theta0.copy()
+    n_model = L.n_model
+    if L.n == n_model:
+        return L.residuals(theta)
+    theta[n_model:] = 0.0
+    v, J = L.residuals_and_jacobian(theta)
+    W = whitening(S)
+    A = np.einsum("ij,kjp->kip", W, J[:, :, n_model:]).reshape(-1, L.n - n_model)
+    b = np.einsum("ij,kj->ki", W, v).reshape(-1)
+    sol = np.linalg.lstsq(np.concatenate([A.real, A.imag]), np.concatenate([b.real, b.imag]),
+                          rcond=None)[0]
+    theta[n_model:] = sol
+    return L.residuals(theta)
+
+
+def validation_report(states: dict[str, FitState], data: FlightData, fdata: FrequencyData,
+                      aircraft, noise: str, time_domain: bool) -> dict:
+    """Prediction error on a second maneuver with the parameters of each fit.
+
+    ``states`` e.g. {"before": base fit, "after": final fit}; ``data`` the second maneuver
+    and ``fdata`` its transform; ``aircraft`` the airplane at its flight condition (None:
+    the fits' own). Per fit: the frequency-domain residual RMS and its ratio to the output
+    RMS; with ``time_domain`` also both in the time domain (replayed from trim).
+    """
+    out = {"source": data.source}
+    for key, state in states.items():
+        model = at_flight_condition(state.model, aircraft)
+        L = make_likelihood(model, fdata, noise=noise)
+        v = predict_residuals(L, state.result.noise_covariance)
+        error = rms(v)
+        entry = {"model": state.label, "residual_rms": per_output(error),
+                 "relative_error": per_output(error / rms(fdata.Z))}
+        if time_domain:
+            r = rms(time_domain_residuals(model, data))
+            entry["residual_rms_time"] = per_output(r)
+            entry["relative_error_time"] = per_output(r / rms(measured_from_trim(data)))
+        out[key] = entry
+    return out
