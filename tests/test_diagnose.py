@@ -25,6 +25,7 @@ from bayeslat.loop.residual_tests import (band_limited_time_series, band_scan, c
 from bayeslat.paper.twin_otter import twin_otter_loop
 from bayeslat.model.effects import compose, make_effect, make_likelihood
 from bayeslat.data.flightdata import FlightData
+from bayeslat.errors import DataError
 from bayeslat.aero.forms import steady_value
 from bayeslat.data.fourier import fourier_transform
 from bayeslat.aero.indicial import unsteady_forms
@@ -365,6 +366,34 @@ def test_time_domain_model_matches_the_frequency_domain_one():
     x = band_limited_time_series(fd, fd.Z, data.t)
     back = fourier_transform(data.t, x, fd.omega)
     np.testing.assert_allclose(back, fd.Z, atol=1e-3 * np.max(np.abs(fd.Z)))
+
+
+def test_loop_settings_restrict_the_search_and_are_reported():
+    data, base, name, truth, kw = effect_data("sensor_delay", 1)
+    offered = (name, "input_delay:da", "vane_position:beta")
+    said = []
+    settings = LoopSettings(candidates=list(offered), alpha=0.05, n_refit=1, max_effects=1,
+                            progress=said.append)
+    assert settings.candidates == offered                       # lists are frozen as tuples
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        settings.alpha = 0.01
+    result = diagnose(base, FrequencyData.from_flight(data, (0.1, 10.0)), settings)
+    assert {c.effect for c in result.candidates} == set(offered)
+    assert {c.step for c in result.candidates} == {1}           # max_effects = 1
+    assert sum(c.refit for c in result.candidates) == 1         # n_refit = 1
+    assert result.added == (name,)
+    assert result.time_rms_before is None and result.time_rms_after is None
+    assert result.settings["alpha"] == 0.05 and result.settings["n_refit"] == 1
+    assert result.settings["candidates"] == list(offered)
+    assert said[0].startswith("base model III") and said[1] == result.history[0]
+
+
+def test_loop_refuses_a_flight_record_that_is_not_the_transformed_one():
+    data, base, _, _, _ = effect_data("sensor_delay", 1)
+    shorter = dataclasses.replace(data, t=data.t[:-50], outputs=data.outputs[:-50],
+                                  inputs=data.inputs[:-50])
+    with pytest.raises(DataError, match="transformed from"):
+        diagnose(base, FrequencyData.from_flight(data), flight=shorter)
 
 
 def test_residual_analysis_of_a_good_fit_is_clean():
