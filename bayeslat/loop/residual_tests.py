@@ -27,7 +27,7 @@ from typing import Sequence
 import numpy as np
 from scipy import stats
 
-from bayeslat.inference.likelihood import FrequencyData
+from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import FitResult
 from bayeslat.model.lateral import OUTPUT_NAMES, STATE_NAMES
 
@@ -63,9 +63,11 @@ class ResidualAnalysis:
     ``robust_variance`` the median-based level (median |v|^2 / ln 2, insensitive to a
     localised structure); ``rms`` the per-output residual RMS in the frequency domain
     (sqrt mean |v|^2), ``rms_band_time`` of the band-limited inverse transform;
-    ``whiteness`` per output {statistic, dof, p_value}; ``bands`` the localised bands;
-    ``coherence`` per output and regressor the most coherent window; ``threshold`` the
-    family-wise level used for ``whiteness`` and ``bands``.
+    ``whiteness`` per output {statistic, dof, p_value, lags, rho1}; ``bands`` the localised
+    bands; ``coherence`` per output and regressor the most coherent window; ``alpha`` the
+    family-wise level, split evenly between the whiteness and the band tests;
+    ``band_tests`` the number of windows the band scan tested; ``correlation_factor`` c
+    of the grid.
     """
 
     omega: np.ndarray
@@ -135,6 +137,13 @@ def rms(x) -> np.ndarray:
     return np.sqrt(np.mean(np.abs(np.asarray(x)) ** 2, axis=0))
 
 
+def robust_noise_variance(v: np.ndarray) -> np.ndarray:
+    """median |v|^2 / ln 2 down the first axis: the noise variance of complex Gaussian
+    residuals (|v|^2 / sigma^2 is exponential, median ln 2), insensitive to structure
+    confined to a minority of the values."""
+    return np.median(np.abs(v) ** 2, axis=0) / math.log(2)
+
+
 def grid_correlation_factor(data: FrequencyData) -> float:
     """c = T d_omega / (2 pi) <= 1: the fraction of the Fourier values that are independent."""
     if data.m < 2:
@@ -178,8 +187,7 @@ def band_scan(omega: np.ndarray, v: np.ndarray, alpha: float, stride: int = 1,
               windows: Sequence[int] = BAND_WINDOWS) -> tuple[list[Band], int]:
     """Localised excess residual power: windows of consecutive frequencies per output.
 
-    e_k = |v_k|^2 / sigma^2 with sigma^2 = median |v|^2 / ln 2 (unbiased for complex
-    Gaussian noise, and insensitive to a structure confined to a minority of the band).
+    e_k = |v_k|^2 / sigma^2 with sigma^2 = median |v|^2 / ln 2 (:func:`robust_noise_variance`).
     With a known sigma^2 the window mean of e over w frequencies would be chi-square(2w)/2w;
     the median's own scatter (relative variance 1/(m ln^2 2), that of a chi-square with
     nu = 2 m ln^2 2 dof) makes it F(2w, nu). Windows with p < alpha / N (N all windows of
@@ -193,13 +201,12 @@ def band_scan(omega: np.ndarray, v: np.ndarray, alpha: float, stride: int = 1,
     widths = [w for w in windows if w <= max(1, m // 3)]
     n_tests = n_out * sum(m - w + 1 for w in widths)
     level = alpha / max(n_tests, 1)
+    sigma2 = robust_noise_variance(v)
     bands = []
     for i in range(n_out):
-        power = np.abs(v[:, i]) ** 2
-        sigma2 = np.median(power) / math.log(2)
-        if sigma2 <= 0:
+        if sigma2[i] <= 0:
             continue
-        e = power / sigma2
+        e = np.abs(v[:, i]) ** 2 / sigma2[i]
         flagged = np.zeros(m, bool)
         csum = np.concatenate([[0.0], np.cumsum(e)])
         nu = 2 * m * math.log(2) ** 2
@@ -275,7 +282,8 @@ def band_limited_time_series(data: FrequencyData, v: np.ndarray, t: np.ndarray) 
     return (spacing / math.pi) * np.real(phase @ v)
 
 
-def analyse_residuals(likelihood, result: FitResult, *, alpha: float = 0.01) -> ResidualAnalysis:
+def analyse_residuals(likelihood: Likelihood, result: FitResult, *,
+                      alpha: float = 0.01) -> ResidualAnalysis:
     """Residual diagnostics of a fit on its likelihood's data (see :class:`ResidualAnalysis`).
 
     On a zoom grid (spacing below 2 pi/T) the whiteness, band and coherence tests use every
@@ -286,7 +294,7 @@ def analyse_residuals(likelihood, result: FitResult, *, alpha: float = 0.01) -> 
     c = grid_correlation_factor(data)
     stride = independent_stride(c)
     S = np.real(np.diag(result.noise_covariance))
-    robust = np.median(np.abs(v[::stride]) ** 2, axis=0) / math.log(2)
+    robust = robust_noise_variance(v[::stride])
     t = np.linspace(0.0, data.duration, 512)
     band_time = band_limited_time_series(data, v, t)
     whiteness = tuple(whiteness_test(v[:, i], stride=stride) for i in range(v.shape[1]))
