@@ -160,6 +160,11 @@ class LateralModel:
 
     # ----- new models (a model is never changed in place)
     @property
+    def parameter_slices(self) -> tuple[slice, ...]:
+        """Per piece, the slice of the full parameter vector holding its parameters."""
+        return tuple(self._slices)
+
+    @property
     def pieces_extra(self) -> tuple[Piece, ...]:
         """The pieces beyond the base model's (the loop's effects)."""
         return self.pieces[self._n_base:]

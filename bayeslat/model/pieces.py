@@ -181,7 +181,7 @@ class LinearDerivatives(Piece):
 
 
 # --------------------------------------------------------------------------- unsteady terms
-class _ScaledIndicial:
+class ScaledIndicial:
     """keep + scale (f(t) - keep): an indicial function with its lag (or all of it) scaled."""
 
     def __init__(self, f, keep: float, scale: float):
@@ -268,10 +268,10 @@ def scaled_forms(forms: UnsteadyForms, scales: dict) -> UnsteadyForms:
     keep = any(k for _, k in scales.values())      # every scale is relative to one base case
     return dataclasses.replace(
         forms,
-        sidewash_beta=_ScaledIndicial(forms.sidewash_beta, steady_value(forms.sidewash_beta), ks),
-        sidewash_aileron=_ScaledIndicial(
+        sidewash_beta=ScaledIndicial(forms.sidewash_beta, steady_value(forms.sidewash_beta), ks),
+        sidewash_aileron=ScaledIndicial(
             forms.sidewash_aileron, steady_value(forms.sidewash_aileron) if keep else 0.0, ka),
-        downwash_aileron=_ScaledIndicial(
+        downwash_aileron=ScaledIndicial(
             forms.downwash_aileron, steady_value(forms.downwash_aileron) if keep else 0.0, ka))
 
 
