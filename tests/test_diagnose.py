@@ -32,6 +32,7 @@ from bayeslat.data.fourier import fourier_transform
 from bayeslat.aero.indicial import unsteady_forms
 from bayeslat.sim.inputs import make_input
 from bayeslat.data.frequency import FrequencyData
+from bayeslat.inference.likelihood import Likelihood
 from bayeslat.names import INPUT_NAMES, OUTPUT_NAMES
 from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import add_noise, foh_discretise, simulate, simulate_flight, state_space
