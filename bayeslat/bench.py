@@ -60,6 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.model.lateral import _output_map
 
@@ -362,17 +363,12 @@ def _resized(data: FrequencyData, n: int) -> FrequencyData:
                          band=(float(omega[0]), float(omega[-1])), source=data.source)
 
 
-def _data_folder() -> Path:
-    here = Path(__file__).resolve().parents[1]
-    return Path(os.environ.get("BAYESLAT_DATA", here / ".." / "shared" / "data")) / "twin-otter"
-
-
 def _twin_otter(quick: bool) -> dict:
     from bayeslat.data.flightdata import load_twin_otter
     from bayeslat.inference.mle import equation_error_start, fit
     from bayeslat.model.lateral import LateralModel
 
-    folder = _data_folder()
+    folder = data_folder()
     mat, ref = folder / "totter_f1_017_data.mat", folder / "reference.json"
     if not (mat.is_file() and ref.is_file()):
         return {"twin_otter_mle_s": None, "sidpac_fdoe_reference_s": SIDPAC_FDOE_REFERENCE_S,

@@ -10,12 +10,11 @@ drawn from each test's seed. The loop is given only the data and the base model.
 import dataclasses
 import json
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.aircraft import load_aircraft
 from bayeslat.loop.diagnose import (LoopResult, _ScaledIndicial, band_scan,
                                band_limited_time_series, coherence_scan, diagnose,
@@ -35,7 +34,7 @@ T, DT, NOISE = 30.0, 0.02, 0.05
 FINE = 10
 t = DT * np.arange(int(round(T / DT)) + 1)
 t_fine = (DT / FINE) * np.arange((t.size - 1) * FINE + 1)
-DATA = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[1] / ".." / "shared" / "data")) / "twin-otter"
+DATA = data_folder()
 
 
 def _flight(z, u, source="test"):

@@ -3,13 +3,13 @@
 import csv
 import io
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.io
 
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.errors import DataError, OutputExistsError
 from bayeslat.data.flightdata import (
     FlightData,
@@ -25,7 +25,7 @@ from bayeslat.data.flightdata import (
 )
 
 COLUMNS = ["t", "beta", "p", "r", "phi", "ay", "dr", "da"]
-TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) / "twin-otter"
+TWIN_OTTER = data_folder()
 needs_twin_otter = pytest.mark.skipif(not (TWIN_OTTER / "totter_f1_017_data.mat").exists(),
                                       reason="Twin Otter data not available")
 

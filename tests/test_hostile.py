@@ -33,6 +33,7 @@ import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.aircraft import DERIVATIVE_NAMES, load_aircraft
 from bayeslat.cli import main
 from bayeslat.errors import AircraftError, BayeslatError, DataError
@@ -41,8 +42,7 @@ from bayeslat.data.flightdata import (REQUIRED_COLUMNS, UNITS, aircraft_from_fli
                                  write_csv, write_netcdf)
 from bayeslat.sim.simulate import simulate_flight
 
-TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) \
-    / "twin-otter" / "totter_f1_017_data.mat"
+TWIN_OTTER = data_folder() / "totter_f1_017_data.mat"
 
 DT = 0.05
 N_ROWS = 201          # 10 s at 0.05 s

@@ -2,18 +2,17 @@
 
 import json
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.data.flightdata import load_twin_otter
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import equation_error_start, fit, prediction_error
 from bayeslat.model.lateral import LateralModel
 
-DATA = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[1] / ".." / "shared" / "data")) / "twin-otter"
+DATA = data_folder()
 pytestmark = pytest.mark.skipif(not (DATA / "reference.json").exists(),
                                 reason="Twin Otter data not found")
 # bayeslat's aileron sign is SIDPAC's negated: the aileron derivatives flip sign.

@@ -8,12 +8,10 @@ paper's 120 s to keep the test fast.
 """
 
 import math
-import os
-from pathlib import Path
 
-DATA = Path(os.environ.get("BAYESLAT_DATA",
-                           Path(__file__).resolve().parents[2] / ".." / "shared" / "data"))
-TWIN_OTTER = DATA / "twin-otter" / "totter_f1_017_data.mat"
+from bayeslat.datasets.twin_otter import data_folder
+
+TWIN_OTTER = data_folder() / "totter_f1_017_data.mat"
 
 
 def problems():

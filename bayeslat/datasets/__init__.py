@@ -1,0 +1,1 @@
+"""Measured flight data shipped with bayeslat (package data, found through importlib.resources)."""
