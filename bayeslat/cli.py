@@ -147,11 +147,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="paper: reuse the studies an interrupted run finished")
     p.add_argument("--scheduler", default=None,
-                   help="run study grids on the Dask scheduler at this address")
+                   help="run the studies' tasks on the Dask scheduler at this address")
     p.add_argument("--dask-workers", type=_positive(int), default=None,
-                   help="run study grids on a local Dask cluster of N workers")
+                   help="run the studies' tasks on a local Dask cluster of N workers")
     p.add_argument("--processes", type=_positive(int), default=None,
-                   help="local process pool size for study grids (1 = serial)")
+                   help="local process pool size for the studies' tasks (1 = serial)")
 
     p = sub.add_parser("bench", help="print benchmark figures as one JSON object")
     p.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")

@@ -1,4 +1,4 @@
-"""The fast paths compute what the plain ones do: batched 4x4 LU, workspace, grid executor.
+"""The fast paths compute what the plain ones do: batched 4x4 LU, workspace, task executor.
 
 No timings are asserted here: performance is measured by ``bayeslat bench``.
 """
@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from bayeslat import bench
-from bayeslat.paper import executor as grid
 from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import BayeslatError
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.model.lateral import BatchLU, LateralModel, Parameter, Piece, batch_solve
+from bayeslat.paper.executor import blas_threads, openblas_controls, run_tasks
+from bayeslat.paper.experiments import estimate, estimate_tasks
 
 
 # ----------------------------------------------------------------------------- 4x4 solve
@@ -274,14 +275,14 @@ def test_benchmark_loop_baseline_is_the_same_model():
             np.testing.assert_allclose(got, expected, rtol=1e-12)
 
 
-# ----------------------------------------------------------------------------- grid
-TASKS = grid.estimate_tasks(("II", "III"), (1, 2, 3, 4), aircraft="navion", truth_case="III",
-                            duration=30.0, band=(0.2, 10.0))
+# ----------------------------------------------------------------------------- executor
+TASKS = estimate_tasks(("II", "III"), (1, 2, 3, 4), aircraft="navion", truth_case="III",
+                       duration=30.0, band=(0.2, 10.0))
 
 
 @pytest.fixture(scope="module")
 def serial():
-    return grid.run_grid(grid.estimate, TASKS, processes=1)
+    return run_tasks(estimate, TASKS, processes=1)
 
 
 def _assert_identical(a, b):
@@ -293,7 +294,7 @@ def _assert_identical(a, b):
         assert x.iterations == y.iterations
 
 
-def test_grid_tasks_carry_their_seeds_and_order(serial):
+def test_tasks_carry_their_seeds_and_order(serial):
     order = [(s, c) for s in (1, 2, 3, 4) for c in ("II", "III")]
     assert [(t.seed, t.case) for t in TASKS] == order
     assert all(r.converged for r in serial)
@@ -301,25 +302,25 @@ def test_grid_tasks_carry_their_seeds_and_order(serial):
     assert len({tuple(r.values) for r in serial}) == len(TASKS)
 
 
-def test_grid_process_pool_equals_serial(serial):
-    _assert_identical(grid.run_grid(grid.estimate, TASKS, processes=2), serial)
+def test_process_pool_equals_serial(serial):
+    _assert_identical(run_tasks(estimate, TASKS, processes=2), serial)
 
 
-def test_grid_dask_local_cluster_equals_serial(serial):
+def test_dask_local_cluster_equals_serial(serial):
     pytest.importorskip("distributed")
-    _assert_identical(grid.run_grid(grid.estimate, TASKS, dask_workers=2), serial)
+    _assert_identical(run_tasks(estimate, TASKS, dask_workers=2), serial)
 
 
-def test_grid_refuses_contradictory_options_and_explains_missing_dask(monkeypatch):
+def test_executor_refuses_contradictory_options_and_explains_missing_dask(monkeypatch):
     with pytest.raises(BayeslatError, match="not both"):
-        grid.run_grid(grid.estimate, TASKS, scheduler="tcp://127.0.0.1:1", dask_workers=2)
+        run_tasks(estimate, TASKS, scheduler="tcp://127.0.0.1:1", dask_workers=2)
     with pytest.raises(BayeslatError, match="processes"):
-        grid.run_grid(grid.estimate, TASKS, dask_workers=2, processes=2)
+        run_tasks(estimate, TASKS, dask_workers=2, processes=2)
     with pytest.raises(BayeslatError, match="positive integer"):
-        grid.run_grid(grid.estimate, TASKS, processes=0)
+        run_tasks(estimate, TASKS, processes=0)
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(BayeslatError, match=r"pip install 'bayeslat\[dask\]'"):
-        grid.run_grid(grid.estimate, TASKS, dask_workers=2)
+        run_tasks(estimate, TASKS, dask_workers=2)
 
 
 def _second_fails(task):
@@ -328,15 +329,15 @@ def _second_fails(task):
     return task
 
 
-def test_grid_task_errors_name_the_task():
+def test_task_errors_name_the_task():
     with pytest.raises(ValueError, match="bad 2") as info:
-        grid.run_grid(_second_fails, [1, 2], processes=1)
-    assert any("grid task 1" in note for note in info.value.__notes__)
+        run_tasks(_second_fails, [1, 2], processes=1)
+    assert any("task 1" in note for note in info.value.__notes__)
 
 
 def test_blas_threads_are_restored():
-    controls = grid.openblas_controls()
+    controls = openblas_controls()
     before = [get() for get, _ in controls]
-    with grid.blas_threads(1):
+    with blas_threads(1):
         assert all(get() == 1 for get, _ in controls)
     assert [get() for get, _ in controls] == before

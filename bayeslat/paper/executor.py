@@ -1,6 +1,6 @@
-"""One executor for study grids (input forms x noise seeds x cases).
+"""One executor for the studies' tasks (e.g. input forms x noise seeds x cases).
 
-:func:`run_grid` maps a function over a list of tasks and returns the results in task
+:func:`run_tasks` maps a function over a list of tasks and returns the results in task
 order, on one of three back ends:
 
 * serial, in this process (``processes=1``);
@@ -14,34 +14,30 @@ order, on one of three back ends:
 Reproducibility: every task carries its own seeds and nothing draws from a shared random
 generator, and every back end (serial included) runs each task with BLAS at one thread
 (:func:`blas_threads`; threaded BLAS sums in a different order and changes the last
-digits), so a task gives the same result wherever it runs and the grid's results are
-identical to a serial run. Tasks and results travel between processes, so ``fn`` must be
+digits), so a task gives the same result wherever it runs and the results are identical to a
+serial run. Tasks and results travel between processes, so ``fn`` must be
 a module-level function (importable by the workers) and tasks and results plain data.
 
-:class:`EstimateTask` and :func:`estimate` are the grid point of the estimation studies
-(simulate one maneuver with its own noise seed, fit one model case); :func:`estimate_tasks`
-builds the product of input forms, seeds and cases in a fixed order.
+The estimation studies' task (simulate one maneuver with its own noise seed, fit one
+model case) is :class:`bayeslat.paper.experiments.EstimateTask`.
 """
 
 from __future__ import annotations
 
 import ctypes
 import glob
-import functools
-import itertools
 import logging
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable
 
 from bayeslat.errors import BayeslatError
 
 
-def run_grid(fn: Callable, tasks: Iterable, *, scheduler: str | None = None,
+def run_tasks(fn: Callable, tasks: Iterable, *, scheduler: str | None = None,
              dask_workers: int | None = None, processes: int | None = None,
              progress: bool = False) -> list:
     """``[fn(task) for task in tasks]``, in parallel; results in task order.
@@ -51,7 +47,7 @@ def run_grid(fn: Callable, tasks: Iterable, *, scheduler: str | None = None,
     fn : callable
         A module-level function of one task.
     tasks : iterable
-        The grid points; each carries everything ``fn`` needs, seeds included.
+        The tasks; each carries everything ``fn`` needs, seeds included.
     scheduler : str, optional
         Address of a running Dask scheduler: run the tasks on its workers.
     dask_workers : int, optional
@@ -167,7 +163,7 @@ def _progress(total: int, wanted: bool):
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc="grid", unit="task")
+    return tqdm(total=total, desc="tasks", unit="task")
 
 
 def _run_serial(fn, tasks, bar) -> list:
@@ -176,7 +172,7 @@ def _run_serial(fn, tasks, bar) -> list:
         try:
             out.append(fn(task))
         except Exception as exc:
-            exc.add_note(f"in grid task {i}: {task!r}")
+            exc.add_note(f"in task {i}: {task!r}")
             raise
         if bar is not None:
             bar.update()
@@ -197,7 +193,7 @@ def _run_pool(fn, tasks, n: int, bar) -> list:
             except Exception as exc:
                 for other in futures:
                     other.cancel()
-                exc.add_note(f"in grid task {i}: {tasks[i]!r}")
+                exc.add_note(f"in task {i}: {tasks[i]!r}")
                 raise
             if bar is not None:
                 bar.update()
@@ -208,7 +204,7 @@ def _run_dask(fn, tasks, scheduler, dask_workers, bar) -> list:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise BayeslatError("running a grid on Dask needs the optional dependency "
+        raise BayeslatError("running tasks on Dask needs the optional dependency "
                             "dask[distributed]: pip install 'bayeslat[dask]'") from None
     cluster = None
     if scheduler is None:
@@ -227,7 +223,7 @@ def _run_dask(fn, tasks, scheduler, dask_workers, bar) -> list:
                     results[i] = future.result()
                 except Exception as exc:
                     client.cancel(futures)
-                    exc.add_note(f"in grid task {i}: {tasks[i]!r}")
+                    exc.add_note(f"in task {i}: {tasks[i]!r}")
                     raise
                 if bar is not None:
                     bar.update()
@@ -237,55 +233,8 @@ def _run_dask(fn, tasks, scheduler, dask_workers, bar) -> list:
             cluster.close()
 
 
-# ----------------------------------------------------------------------------- study grids
-@dataclass(frozen=True)
-class EstimateTask:
-    """One grid point: simulate a maneuver (its own noise seed), estimate one model case.
-
-    The maneuver is ``truth_case`` (the seed's studies: case I) flown with ``input``;
-    the estimate is the frequency-domain MLE of model ``case`` on ``band`` (rad/s) with
-    the equation-error start (``bayeslat.paper.experiments.estimate_case``).
-    """
-
-    case: str
-    seed: int
-    noise: float = 0.05
-    input: str = "paper"
-    aircraft: str = "navion-sweep30"
-    truth_case: str = "I"
-    duration: float = 120.0
-    dt: float = 0.02
-    band: tuple[float, float] = (0.1, 10.0)
-    noise_form: str = "diagonal"
-
-
-@functools.lru_cache(maxsize=8)
-def _clean_maneuver(aircraft: str, input: str, case: str, duration: float, dt: float):
-    """The noise-free maneuver of a grid point, simulated once per process."""
-    from bayeslat.sim.simulate import simulate_flight
-
-    return simulate_flight(aircraft, input=input, case=case, noise=0.0, duration=duration,
-                           dt=dt)
-
-
-def estimate(task: EstimateTask):
-    """Run one :class:`EstimateTask`: the case's :class:`~bayeslat.inference.mle.FitResult`.
-
-    The noisy maneuver equals ``simulate_flight(..., noise=task.noise, seed=task.seed)``
-    (the same noise draw on the same clean response), simulated once per process.
-    """
-    from bayeslat.paper.experiments import StudySettings, estimate_case, simulate_truth
-
-    settings = StudySettings(aircraft=task.aircraft, band=tuple(task.band),
-                             duration=task.duration, dt=task.dt, input=task.input,
-                             noise_form=task.noise_form)
-    clean = _clean_maneuver(task.aircraft, task.input, task.truth_case, task.duration, task.dt)
-    data = simulate_truth(settings, noise=task.noise, seed=task.seed, clean=clean)
-    return estimate_case(data, task.case, settings)
-
-
 def executor_options() -> dict:
-    """Grid executor options from the environment (set by ``bayeslat study``):
+    """Executor options from the environment (set by ``bayeslat study``):
     ``BAYESLAT_SCHEDULER`` (Dask scheduler address), ``BAYESLAT_DASK_WORKERS`` (a local
     Dask cluster of N workers), ``BAYESLAT_PROCESSES`` (local pool size; 1 = serial)."""
     out: dict = {}
@@ -299,10 +248,3 @@ def executor_options() -> dict:
             except ValueError:
                 raise BayeslatError(f"{env}={text!r}: expected a whole number") from None
     return out
-
-
-def estimate_tasks(cases: Sequence[str], seeds: Sequence[int], inputs: Sequence[str] = ("paper",),
-          **common) -> list[EstimateTask]:
-    """The grid inputs x seeds x cases (that order, cases fastest) of EstimateTasks."""
-    return [EstimateTask(case=c, seed=int(s), input=f, **common)
-            for f, s, c in itertools.product(inputs, seeds, cases)]

@@ -1,9 +1,10 @@
 """The seed paper's estimation experiments: Tables 1-3 and Fig. 7, as functions.
 
-Simulated "truth" is always case I (all unsteady terms, time-domain Duhamel simulation);
-the estimation models are cases I, II and III (spec section 4). The studies in
-``studies/`` call these functions and print the tables beside the seed's numbers
-(``bayeslat.paper.published``).
+Simulated "truth" is always case I (all unsteady terms, time-domain Duhamel simulation).
+The estimation models are case I (all unsteady terms), case II (the time lags omitted:
+the vortex system acts at its steady value) and case III (the steady vortex system omitted
+too). The studies of :mod:`bayeslat.paper.studies` call these functions and show the
+tables beside the seed's numbers (:mod:`bayeslat.paper.published`).
 
 Record length. The unsteady memory (the Lorentzian tail of Eq. 1 decays like 1/t^2) is
 not a finite state, so the boundary term of a record that ends away from trim cannot
@@ -14,17 +15,24 @@ then noise-free case I recovers every derivative to < 1e-4 (tests/test_paper.py)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import functools
+import itertools
+from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
+from bayeslat.aero.forms import SampledIndicial, UnsteadyForms, steady_value
+from bayeslat.aero.indicial import unsteady_forms
 from bayeslat.aircraft import load_aircraft
-from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
 from bayeslat.data.flightdata import FlightData
 from bayeslat.inference.likelihood import FrequencyData, Likelihood
 from bayeslat.inference.mle import FitResult, equation_error_start, fit
+from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
 from bayeslat.model.lateral import LateralModel
-from bayeslat.sim.simulate import add_noise, simulate_flight
+from bayeslat.paper.executor import executor_options, run_tasks
+from bayeslat.paper.published import TABLE1_CASE2, TABLE1_CASE3
+from bayeslat.sim.simulate import add_noise, simulate, simulate_flight
 
 CASES = ("I", "II", "III")
 
@@ -80,6 +88,56 @@ def estimate_case(data: FlightData, case: str, settings: StudySettings,
     return fit(L, equation_error_start(L) if start is None else start)
 
 
+@dataclass(frozen=True)
+class EstimateTask:
+    """One task of an estimation study: simulate a maneuver (its own noise seed),
+    estimate one model case.
+
+    The maneuver is ``truth_case`` (the seed's studies: case I) flown with ``input``;
+    the estimate is the frequency-domain MLE of model ``case`` on ``band`` (rad/s) with
+    the equation-error start (:func:`estimate_case`).
+    """
+
+    case: str
+    seed: int
+    noise: float = 0.05
+    input: str = "paper"
+    aircraft: str = "navion-sweep30"
+    truth_case: str = "I"
+    duration: float = 120.0
+    dt: float = 0.02
+    band: tuple[float, float] = (0.1, 10.0)
+    noise_form: str = "diagonal"
+
+
+@functools.lru_cache(maxsize=8)
+def _clean_maneuver(aircraft: str, input: str, case: str, duration: float, dt: float):
+    """The noise-free maneuver of a task, simulated once per process."""
+    return simulate_flight(aircraft, input=input, case=case, noise=0.0, duration=duration,
+                           dt=dt)
+
+
+def estimate(task: EstimateTask) -> FitResult:
+    """Run one :class:`EstimateTask`: the case's :class:`~bayeslat.inference.mle.FitResult`.
+
+    The noisy maneuver equals ``simulate_flight(..., noise=task.noise, seed=task.seed)``
+    (the same noise draw on the same clean response), simulated once per process.
+    """
+    settings = StudySettings(aircraft=task.aircraft, band=tuple(task.band),
+                             duration=task.duration, dt=task.dt, input=task.input,
+                             noise_form=task.noise_form)
+    clean = _clean_maneuver(task.aircraft, task.input, task.truth_case, task.duration, task.dt)
+    data = simulate_truth(settings, noise=task.noise, seed=task.seed, clean=clean)
+    return estimate_case(data, task.case, settings)
+
+
+def estimate_tasks(cases: Sequence[str], seeds: Sequence[int], inputs: Sequence[str] = ("paper",),
+                   **common) -> list[EstimateTask]:
+    """EstimateTasks for inputs x seeds x cases (that order, cases fastest)."""
+    return [EstimateTask(case=c, seed=int(s), input=f, **common)
+            for f, s, c in itertools.product(inputs, seeds, cases)]
+
+
 def table1(settings: StudySettings = StudySettings(), noises=(0.0, 0.05, 0.10),
            seed: int = 1) -> list[CaseFit]:
     """Every case at every noise level on the same (case I) maneuver."""
@@ -126,16 +184,14 @@ def table3(settings: StudySettings = StudySettings(), forms=("paper", "3211"),
 
     Each form's estimate is the mean over the given noise seeds, so that the change
     measures the systematic dependence on the input rather than one noise draw. The
-    grid (forms x seeds x cases) runs through :func:`bayeslat.paper.executor.run_grid`:
+    tasks (forms x seeds x cases) run through :func:`bayeslat.paper.executor.run_tasks`:
     ``executor`` takes its ``scheduler``/``dask_workers``/``processes`` (default: the
     environment's, see :func:`bayeslat.paper.executor.executor_options`, else a local pool).
     """
-    from bayeslat.paper.executor import estimate, estimate_tasks, executor_options, run_grid
-
     common = dict(noise=noise, aircraft=settings.aircraft, duration=settings.duration,
                   dt=settings.dt, band=tuple(settings.band), noise_form=settings.noise_form)
     tasks = estimate_tasks(CASES, seeds, forms, **common)
-    results = run_grid(estimate, tasks, **(executor or executor_options()))
+    results = run_tasks(estimate, tasks, **(executor or executor_options()))
     runs: dict[tuple[str, str], list] = {}
     for task, r in zip(tasks, results):
         runs.setdefault((task.input, task.case), []).append(r)
@@ -160,9 +216,6 @@ def bias_decomposition(settings: StudySettings = StudySettings(), case: str = "I
     fitted with ``case``; the other lags are replaced by their steady values. Returns
     {variant: {derivative: estimate}} plus "truth".
     """
-    from bayeslat.aero.forms import SampledIndicial, UnsteadyForms, steady_value
-    from bayeslat.aero.indicial import unsteady_forms
-
     ac = load_aircraft(settings.aircraft)
     full = unsteady_forms(ac)
 
@@ -206,22 +259,20 @@ def findings(fits: list[CaseFit], settings: StudySettings = StudySettings(),
     worst = max(abs(r) for n, r in rel["I"].items() if tv[n])
     out.append({"finding": "case I unbiased", "holds": worst < 1e-3,
                 "detail": f"largest relative error of case I at noise {noise:g}: {worst:.2e}"})
-    from bayeslat.paper.published import TABLE1_CASE2, TABLE1_CASE3
-
-    seed_est = {"II": TABLE1_CASE2, "III": TABLE1_CASE3}
+    paper_est = {"II": TABLE1_CASE2, "III": TABLE1_CASE3}
     for name in ("Clr", "Cnr", "Cnp"):
         shift = {c: by_case[c].result.value(name) - tv[name] for c in ("II", "III")}
-        seed_shift = {c: seed_est[c][name][0] - tv[name] for c in ("II", "III")}
+        paper_shift = {c: paper_est[c][name][0] - tv[name] for c in ("II", "III")}
         biased = all(abs(shift[c]) > 0.05 * abs(tv[name]) for c in shift)
-        same = all(np.sign(shift[c]) == np.sign(seed_shift[c]) for c in shift)
+        same = all(np.sign(shift[c]) == np.sign(paper_shift[c]) for c in shift)
         out.append({
             "finding": f"cases II/III bias {name} (in the seed's direction)",
             "holds": bool(biased and same),
             "detail": (f"{name} true {tv[name]:+.4f}; ours II {by_case['II'].result.value(name):+.4f}, "
                        f"III {by_case['III'].result.value(name):+.4f} (shift "
                        f"{100 * shift['III'] / abs(tv[name]):+.0f} % of |true|); seed II "
-                       f"{seed_est['II'][name][0]:+.4f}, III {seed_est['III'][name][0]:+.4f} "
-                       f"({100 * seed_shift['III'] / abs(tv[name]):+.0f} %)")})
+                       f"{paper_est['II'][name][0]:+.4f}, III {paper_est['III'][name][0]:+.4f} "
+                       f"({100 * paper_shift['III'] / abs(tv[name]):+.0f} %)")})
     c3 = by_case["III"].result.value("Cnda")
     out.append({"finding": "case III flips the sign of Cnda",
                 "holds": bool(np.sign(c3) != np.sign(tv["Cnda"])),
@@ -278,8 +329,6 @@ def fig7_responses(data: FlightData, fits: list[CaseFit], settings: StudySetting
     Each case's estimates are simulated in the time domain on the measured inputs with
     that case's own model structure. Returns {"t", "measured", case: outputs}.
     """
-    from bayeslat.sim.simulate import simulate
-
     ac = load_aircraft(settings.aircraft)
     out = {"t": data.t, "measured": data.outputs}
     for f in fits:
@@ -297,6 +346,7 @@ def posterior_cases(settings: StudySettings = StudySettings(), *, noise: float =
 
     Returns {case: (FitResult, PosteriorResult)} plus "data": the FrequencyData used.
     """
+    # emcee, h5py and xarray come with the sampler: imported only when a posterior is asked for
     from bayeslat.inference.posterior import Posterior, sample
 
     data = simulate_truth(settings, noise=noise, seed=seed, input=input, clean=clean)
@@ -316,8 +366,6 @@ def approximation_cost(settings: StudySettings = StudySettings()) -> dict[str, d
     indicial responses, estimated with case I built on the exact responses and on the
     fitted forms. Returns {"truth", "exact forms", "fitted forms"}: derivative -> value.
     """
-    from bayeslat.aero.indicial import unsteady_forms
-
     exact = unsteady_forms(settings.aircraft, kind="exact")
     data = simulate_flight(settings.aircraft, input=settings.input, case="I", forms=exact,
                            duration=settings.duration, dt=settings.dt)
