@@ -137,8 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_output(p, "LOOP.json to write")
 
     p = sub.add_parser("study", help="run a study (bayeslat list studies) and write its report",
-                       description="Run a study script of studies/ and write its tables, "
-                       "figures and report into a folder.")
+                       description="Run a study of the seed paper's reproduction (shipped "
+                       "with the package) and write its tables, figures and report into a "
+                       "folder.")
     p.add_argument("name", help="study name, or 'paper' for all of them")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output folder (default: report/NAME)")
@@ -320,10 +321,8 @@ def _cmd_list(args) -> int:
         for name, text in EFFECT_KINDS.items():
             print(f"{name:28s} {text}")
     else:
-        try:
-            from bayeslat.paper.runner import STUDIES
-        except ImportError:
-            STUDIES = {}
+        from bayeslat.paper.runner import STUDIES
+
         for name, text in STUDIES.items():
             print(f"{name:12s} {text}")
     return 0

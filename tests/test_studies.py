@@ -1,4 +1,4 @@
-"""The studies and their reports (issue 7): every study in --fast mode, the paper report.
+"""The studies and their reports: every study in --fast mode, the paper report.
 
 One ``bayeslat study paper --fast`` run (all studies, CI smoke size, about a minute on two
 cores) is shared by the checks below: each study's tables and figures exist, tables hold
@@ -9,8 +9,10 @@ every seed result.
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
+import tomllib
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -122,11 +124,63 @@ def test_interrupted_run_leaves_no_folder(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_unknown_study_and_missing_studies_folder(tmp_path):
+def test_unknown_study(tmp_path):
     with pytest.raises(BayeslatError, match="unknown study"):
         studies.run_study("nosuch", tmp_path / "x")
-    with pytest.raises(BayeslatError, match="studies folder"):
-        studies.studies_dir(tmp_path)
+    with pytest.raises(BayeslatError, match="unknown study"):
+        studies.study_module("nosuch")
+    assert not (tmp_path / "x").exists()
+
+
+def test_every_study_is_a_package_module_with_a_script():
+    for name in studies.STUDIES:
+        if name == "paper":
+            continue
+        assert callable(studies.study_module(name).run), name
+        assert (ROOT / "studies" / f"{name}.py").is_file(), name
+
+
+def test_package_data_covers_every_file_besides_the_modules():
+    """A non-editable install ships the modules and the package-data globs only: every
+    other file in the package (aircraft, Twin Otter data, notebooks) must match a glob."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    shipped = {path for package, patterns in config["package-data"].items()
+               for pattern in patterns
+               for path in (ROOT / package.replace(".", "/")).glob(pattern)}
+    excluded = {ROOT / name.replace(".", "/") for name in config["packages"]["find"]["exclude"]}
+    needed = [p for p in (ROOT / "bayeslat").rglob("*")
+              if p.is_file() and "__pycache__" not in p.parts
+              and (p.suffix != ".py" or p.parent in excluded)]
+    assert len(needed) >= 9
+    assert [p for p in needed if p not in shipped] == []
+
+
+def test_a_study_runs_from_the_package_alone(tmp_path):
+    """The package copied away from the checkout, run from an unrelated folder: the study,
+    the Twin Otter data and the notebooks are found inside the package."""
+    site = tmp_path / "site"
+    shutil.copytree(ROOT / "bayeslat", site / "bayeslat",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    work = tmp_path / "work"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "BAYESLAT_DATA"}
+    env.update(PYTHONPATH=str(site), MPLBACKEND="Agg")
+    code = ("import sys\n"
+            "from importlib.resources import files\n"
+            "from bayeslat.cli import main\n"
+            "from bayeslat.datasets.twin_otter import data_folder\n"
+            "print(data_folder())\n"
+            "print(files('bayeslat.paper') / 'notebooks')\n"
+            "sys.exit(main(['study', 'responses', '--fast', '-o', 'r']))\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=work, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    data, notebooks = (Path(line) for line in out.stdout.splitlines()[:2])
+    assert data.is_relative_to(site) and (data / "reference.json").is_file()
+    assert notebooks.is_relative_to(site)
+    assert sorted(p.name for p in notebooks.glob("*.py")) == [
+        "closing_the_loop.py", "reproducing_the_paper.py", "your_own_flight_data.py"]
+    assert (work / "r" / "index.html").is_file()
 
 
 def test_study_script_runs_from_the_command_line(tmp_path):

@@ -28,7 +28,7 @@ from io import BytesIO
 from IPython.display import Image, display
 
 from bayeslat.paper import experiments as paper
-from bayeslat.paper import published as seed_tables
+from bayeslat.paper import published
 from bayeslat.model.equivalent import AILERON_DERIVATIVES
 
 FAST = os.environ.get("BAYESLAT_FAST", "0") == "1"
@@ -72,8 +72,8 @@ for name, true in truth.items():
     if name not in est["I"]:
         continue
     print(f"{name:6s} {true:+8.4f} {est['I'][name]:+8.4f} | {est['II'][name]:+8.4f} "
-          f"{seed_tables.TABLE1_CASE2[name][0]:+8.4f} | {est['III'][name]:+8.4f} "
-          f"{seed_tables.TABLE1_CASE3[name][0]:+8.4f}")
+          f"{published.TABLE1_CASE2[name][0]:+8.4f} | {est['III'][name]:+8.4f} "
+          f"{published.TABLE1_CASE3[name][0]:+8.4f}")
 
 # %% [markdown]
 # The seed's findings, checked on our reconstruction:
@@ -88,10 +88,10 @@ for f in paper.findings(fits, settings):
 # %%
 table2 = paper.table2(fits, settings)
 for name in AILERON_DERIVATIVES:
-    row, seed = table2[name], seed_tables.TABLE2[name]
-    print(f"C''{name[1:]}: true {row['true_equivalent']:+.4f} (seed {seed['true']:+.4f}), "
-          f"case II {row['II']:+.4f} (seed {seed['II']:+.4f}), "
-          f"case III {row['III']:+.4f} (seed {seed['III']:+.4f})")
+    row, paper_row = table2[name], published.TABLE2[name]
+    print(f"C''{name[1:]}: true {row['true_equivalent']:+.4f} (seed {paper_row['true']:+.4f}), "
+          f"case II {row['II']:+.4f} (seed {paper_row['II']:+.4f}), "
+          f"case III {row['III']:+.4f} (seed {paper_row['III']:+.4f})")
 
 # %% [markdown]
 # ## Why our case II/III biases differ from the seed's

@@ -1,8 +1,9 @@
-"""Execute the jupytext notebooks of studies/notebooks/ and write each as HTML.
+"""Execute the jupytext notebooks shipped in ``bayeslat/paper/notebooks/`` and write each
+as HTML.
 
 Needs the optional ``notebooks`` extra (jupytext, nbclient, nbconvert, ipykernel:
-``python -m pip install -e '.[notebooks]'``); without it the study reports "not
-available" and writes nothing else. Fast mode sets ``BAYESLAT_FAST=1`` for the kernels
+``python -m pip install '.[notebooks]'``); without it the study reports "not available"
+and writes nothing else. Fast mode sets ``BAYESLAT_FAST=1`` for the kernels
 (30 s records, short chains). Each notebook runs in a scratch folder inside the output
 folder, which is removed afterwards; the HTML embeds its figures.
 """
@@ -11,9 +12,10 @@ from __future__ import annotations
 
 import os
 import shutil
+from importlib.resources import files
 from pathlib import Path
 
-import _studykit as kit
+from bayeslat.paper.studies import kit
 
 NOTEBOOKS = {
     "reproducing_the_paper": "Reproducing the paper: Figs. 3, 6, 7, Tables 1 and 2",
@@ -32,15 +34,12 @@ def run(out_dir, fast: bool = False) -> dict:
         import nbconvert
     except ImportError as exc:
         return st.not_available(f"the optional notebooks extra is not installed ({exc.name}); "
-                                "install it with python -m pip install -e '.[notebooks]'")
-    folder = Path(__file__).resolve().parent / "notebooks"
+                                "install it with python -m pip install '.[notebooks]'")
+    folder = Path(str(files("bayeslat.paper") / "notebooks"))
     st.setting(notebooks=str(folder), kernel="python3", timeout_s=TIMEOUT_S,
                BAYESLAT_FAST="1" if fast else "0")
-    env_before = {k: os.environ.get(k) for k in ("BAYESLAT_FAST", "BAYESLAT_DATA")}
+    fast_before = os.environ.get("BAYESLAT_FAST")
     os.environ["BAYESLAT_FAST"] = "1" if fast else "0"
-    data = Path(__file__).resolve().parents[2] / "shared" / "data"
-    if env_before["BAYESLAT_DATA"] is None and data.is_dir():
-        os.environ["BAYESLAT_DATA"] = str(data)
     html_dir = Path(out_dir) / "notebooks"
     html_dir.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -59,15 +58,10 @@ def run(out_dir, fast: bool = False) -> dict:
             st.link(f"notebooks/{name}.html", f"{title} (executed notebook)")
             rows.append([name, title, st.doc["timings"][name]])
     finally:
-        for key, value in env_before.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        if fast_before is None:
+            os.environ.pop("BAYESLAT_FAST", None)
+        else:
+            os.environ["BAYESLAT_FAST"] = fast_before
     st.table("notebooks", "Executed notebooks", ["notebook", "content", "time (s)"], rows,
              formats={"time (s)": ".1f"}, text_columns=("notebook", "content"))
     return st.finish()
-
-
-if __name__ == "__main__":
-    raise SystemExit(kit.main(run, __file__))

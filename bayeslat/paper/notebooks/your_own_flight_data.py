@@ -95,9 +95,7 @@ print({n: round(result.value(n), 4) for n in ("Clp", "Cnb", "Cnr")})
 # follow SIDPAC's Example 7.1. bayeslat's aileron sign is SIDPAC's negated.
 
 # %%
-twin_otter = Path(os.environ.get("BAYESLAT_DATA", "../shared/data")) / "twin-otter" \
-    / "totter_f1_017_data.mat"
-if twin_otter.is_file():
-    bayeslat("estimate", twin_otter, "--model", "III", "-o", work / "twin_otter.json", "--force")
-else:
-    print(f"{twin_otter} not found: set BAYESLAT_DATA to the folder holding twin-otter/")
+from bayeslat.datasets.twin_otter import data_folder
+
+twin_otter = data_folder() / "totter_f1_017_data.mat"
+bayeslat("estimate", twin_otter, "--model", "III", "-o", work / "twin_otter.json", "--force")

@@ -1,26 +1,20 @@
-"""What every study script shares: the output collector, the command line, and a cache.
+"""What every study shares: the output collector, the study sizes, and a cache.
 
-Not part of bayeslat's API: the studies use only bayeslat's public functions; this module
-only gathers their outputs (tables as data and CSV, figures as PNG, findings, statements
-on the agreement with the seed, timings, seeds) and shares expensive inputs between
-studies (simulated maneuvers, fits, the lag-by-lag bias decomposition, posteriors).
+The studies use only bayeslat's public functions; this module gathers their outputs
+(tables as data and CSV, figures as PNG, findings, statements on the agreement with the
+seed, timings, seeds) and shares expensive inputs between studies (simulated maneuvers,
+fits, the lag-by-lag bias decomposition, posteriors).
 
-Cache: in memory for one process; on disk as well when ``BAYESLAT_STUDY_CACHE`` names a
-folder (``bayeslat study paper`` sets it to a temporary folder shared by its worker
-processes and deleted at the end). Disk entries are keyed by the arguments and by a
-fingerprint of bayeslat's source, and computed under a file lock, so two workers that
-need the same maneuver compute it once.
+Cache: in memory, one per process (see :func:`cached`); the paper run's plan puts the
+studies that share fits and posteriors in the same worker process.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import json
 import math
-import os
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -28,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from bayeslat.paper import experiments as paper
-from bayeslat.paper.runner import write_folder
+from bayeslat.paper.report import render_markdown
 
 #: verdicts of an agreement statement
 VERDICTS = ("agrees", "partly agrees", "differs", "not compared")
@@ -145,8 +139,6 @@ class Study:
         doc = _plain(self.doc)
         (self.out / "result.json").write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n",
                                               encoding="utf-8")
-        from bayeslat.paper.runner import render_markdown
-
         (self.out / "report.md").write_text(
             render_markdown([doc], {"fast": self.fast, "wall_time_s": doc["wall_time_s"]},
                             prefix=False), encoding="utf-8")
@@ -173,37 +165,6 @@ def _plain(v):
     return str(v)
 
 
-def main(run, file: str, argv=None) -> int:
-    """The command line of a study script: ``python studies/NAME.py -o DIR [--fast]``."""
-    name = Path(file).stem
-    parser = argparse.ArgumentParser(prog=f"studies/{name}.py", description=(run.__doc__ or "").strip())
-    parser.add_argument("-o", "--output", type=Path, default=Path("report") / name,
-                        help=f"output folder (default report/{name})")
-    parser.add_argument("--fast", action="store_true", help="CI smoke size")
-    parser.add_argument("--force", action="store_true", help="replace an existing folder")
-    args = parser.parse_args(argv)
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    from bayeslat.errors import BayeslatError
-
-    from bayeslat.paper.runner import run_info, write_reports
-
-    def writer(tmp):
-        t0 = time.perf_counter()
-        doc = run(tmp, args.fast)
-        write_reports(tmp, [doc], run_info(args.fast, time.perf_counter() - t0), prefix=False)
-        return doc
-
-    try:
-        doc = write_folder(args.output, writer, force=args.force)
-    except BayeslatError as exc:
-        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
-        return 2
-    for s in doc.get("statements", []):
-        print(f"{s['result']}: {s['verdict']} -- {s['text']}")
-    print(f"wrote {args.output} in {doc.get('wall_time_s', 0):.1f} s", file=sys.stderr)
-    return 0
-
-
 # --------------------------------------------------------------------------- the cache
 _MEMORY: dict = {}
 
@@ -212,8 +173,9 @@ def cached(kind: str, key, compute):
     """``compute()`` once per (kind, key) in this process.
 
     Memory only: nothing is read back from disk, so no file a user could plant is ever
-    deserialised (issue 9: loaded files are data only). A paper run's worker processes
-    each keep their own cache; the study plan groups studies that share fits.
+    deserialised (bayeslat loads files as data only, never as code or pickles). A paper
+    run's worker processes each keep their own cache; the study plan groups studies that
+    share fits.
     """
     token = (kind, repr(key))
     if token not in _MEMORY:

@@ -1,0 +1,167 @@
+"""Seed Table 1: cases I, II, III estimated on the same case I maneuver at 0, 5, 10 % noise.
+
+Truth: case I (all unsteady terms) simulated in the time domain with the Duhamel
+integrals; estimates: frequency-domain output-error MLE of cases I, II, III
+(bayeslat.paper.experiments). Beside the seed's numbers; the seed's findings checked one
+by one (paper.findings); and the lag-by-lag bias decomposition (paper.bias_decomposition)
+that says which unsteady term drives each case II/III bias on our reconstruction.
+"""
+
+from __future__ import annotations
+
+from bayeslat.paper.studies import kit
+from bayeslat.paper import experiments as paper
+from bayeslat.paper import published
+from bayeslat.model.equivalent import aileron_offsets
+
+NAMES = tuple(published.TABLE1_TRUE)
+VARIANTS = {"Eq. 1 only": "sidewash lag from beta (Eq. 1) only",
+            "Eq. 2 only": "aileron sidewash lag (Eq. 2) only",
+            "Eq. 3 only": "aileron downwash lag (Eq. 3) only"}
+LAG_WHAT = {"Eq. 1 only": "the sideslip sidewash lag (Eq. 1)",
+            "Eq. 2 only": "the aileron sidewash lag (Eq. 2)",
+            "Eq. 3 only": "the aileron downwash lag (Eq. 3)"}
+
+
+def run(out_dir, fast: bool = False) -> dict:
+    """Table 1 beside the seed, its findings, and the bias decomposition."""
+    st = kit.Study("table1", "Estimates of cases I, II, III (seed Table 1)", out_dir, fast)
+    s = kit.settings(fast)
+    st.setting(aircraft=s.aircraft, band_rad_s=s.band, duration_s=s.duration, dt_s=s.dt,
+               input=s.input, noise_form=s.noise_form, noises="0, 5, 10 % of each "
+               "channel's RMS")
+    st.seed(noise=kit.NOISE_SEED)
+    with st.timer("simulate"):
+        kit.clean(s)
+    with st.timer("fits"):
+        fits = kit.table1_fits(s)
+    by = {(f.case, f.noise): f for f in fits}
+    truth = paper.truth(s)
+    paper2, paper3 = published.TABLE1_CASE2, published.TABLE1_CASE3
+
+    rows = []
+    for n in NAMES:
+        r2, r3 = by["II", 0.05].result, by["III", 0.05].result
+        rows.append([n, truth[n], published.TABLE1_TRUE[n], by["I", 0.0].result.value(n),
+                     paper2[n][0], paper2[n][1], by["II", 0.0].result.value(n), r2.value(n),
+                     r2.bound(n), paper3[n][0], paper3[n][1], by["III", 0.0].result.value(n),
+                     r3.value(n), r3.bound(n)])
+    st.table("table1", "Table 1 (Lambda = 30 deg): true values and estimates, ours beside the "
+             "seed's (CRB = Cramer-Rao bound)",
+             ["parameter", "true", "seed true", "ours I 0%", "seed II", "seed II CRB",
+              "ours II 0%", "ours II 5%", "ours II 5% CRB", "seed III", "seed III CRB",
+              "ours III 0%", "ours III 5%", "ours III 5% CRB"], rows,
+             formats={c: ".4f" for c in ("true", "seed true", "ours I 0%", "seed II",
+                                         "ours II 0%", "ours II 5%", "seed III",
+                                         "ours III 0%", "ours III 5%")},
+             note="Seed case I: every true value with zero bounds (0 % noise); the seed does "
+                  "not state the noise level of its case II/III columns. Seed signs as "
+                  "reconstructed in bayeslat.paper.published.", text_columns=("parameter",))
+
+    rows, within = [], []
+    for n in NAMES:
+        row = [n, truth[n]]
+        for noise in (0.05, 0.10):
+            r = by["I", noise].result
+            z = (r.value(n) - truth[n]) / r.bound(n)
+            within.append(abs(z) <= 3)
+            row += [r.value(n), r.bound(n), z]
+        rows.append(row)
+    st.table("table1_case1_noise", "Case I at 5 and 10 % noise: error in Cramer-Rao bounds",
+             ["parameter", "true", "I 5%", "CRB 5%", "error/CRB 5%", "I 10%", "CRB 10%",
+              "error/CRB 10%"], rows,
+             formats={"error/CRB 5%": ".2f", "error/CRB 10%": ".2f"},
+             note="The seed gives no case I numbers at 5 and 10 % ('the parameters were "
+                  "well-estimated and Cramer-Rao bounds were low').",
+             text_columns=("parameter",))
+
+    found = paper.findings(fits, s, noise=0.0)
+    for f in found:
+        result = "Table 2" if "nearer the equivalent" in f["finding"] else "Table 1"
+        st.finding(result, f["finding"] + " (0 % noise)", f["holds"], f["detail"])
+    holds = {f["finding"]: f["holds"] for f in found}
+    noisy_ok = st.finding("Table 1", "case I within 3 CRB of every true value at 5 and 10 % "
+                          "noise", all(within),
+                          f"{sum(within)} of {len(within)} estimates within 3 bounds")
+    offsets = aileron_offsets(s.aircraft)
+    e2, e3 = by["II", 0.0].estimates(), by["III", 0.0].estimates()
+    gap = max(abs(e2[n] + offsets.get(n, 0.0) - e3[n]) for n in e2)
+    st.finding("Table 1", "cases II and III are one model reparametrised (non-aileron "
+               "estimates equal, aileron ones differ by the Eq. 18 offsets)", gap < 1e-6,
+               f"largest difference after the offsets {gap:.1e}")
+
+    with st.timer("bias decomposition"):
+        dec = kit.bias_decomposition(s, "II")
+    dec_rows, drivers = [], {}
+    for n in dec["truth"]:
+        t = dec["truth"][n]
+        full = dec["all lags"][n] - t
+        shifts = {k: dec[v][n] - t for k, v in VARIANTS.items()}
+        driver = max(shifts, key=lambda k: abs(shifts[k]))
+        share = 100 * shifts[driver] / full if full else float("nan")
+        drivers[n] = (driver, share, full)
+        dec_rows.append([n, t, dec["all lags"][n]] + [dec[v][n] for v in VARIANTS.values()]
+                        + [driver, share])
+    st.table("bias_decomposition", "Case II estimates (0 % noise) with one time lag at a time "
+             "in the data (the others at their steady values)",
+             ["parameter", "true", "all lags", *VARIANTS, "driver", "driver's share %"],
+             dec_rows, formats={"driver's share %": ".0f"},
+             note="driver: the single lag whose data give the largest shift; share: its shift "
+                  "over the shift with all lags (shares need not add up to 100: the lags "
+                  "interact).", text_columns=("parameter", "driver"))
+
+    st.text(_reading(truth, by, drivers))
+    st.statement("Table 1", _verdict(holds, noisy_ok), _statement(truth, by, holds, drivers))
+    return st.finish()
+
+
+def _pct(value, true):
+    return kit.rel(value, true)
+
+
+def _verdict(holds: dict, noisy_ok: bool) -> str:
+    checks = [holds["case I unbiased"] and noisy_ok,
+              *(holds[f"cases II/III bias {n} (in the seed's direction)"]
+                for n in ("Clr", "Cnr", "Cnp")),
+              holds["case III flips the sign of Cnda"]]
+    return kit.verdict_from(checks)
+
+
+def _statement(truth, by, holds, drivers) -> str:
+    s2, s3 = published.TABLE1_CASE2, published.TABLE1_CASE3
+    o2, o3 = by["II", 0.0].estimates(), by["III", 0.0].estimates()
+    agree = []
+    if holds["case I unbiased"]:
+        agree.append("case I recovers every true value (0 % noise) and stays within its bounds "
+                     "at 5 and 10 %")
+    biased = [n for n in ("Clr", "Cnr", "Cnp")
+              if holds[f"cases II/III bias {n} (in the seed's direction)"]]
+    if biased:
+        agree.append("cases II/III bias " + ", ".join(biased) + " in the seed's direction")
+    sizes = "; ".join(f"{n} ours {_pct(o3[n], truth[n]):+.0f} % vs seed "
+                      f"{_pct(s3[n][0], truth[n]):+.0f} %" for n in ("Clr", "Cnr", "Cnp"))
+    larger = "; ".join(f"{n} ours {o2[n]:+.3f} vs seed {s2[n][0]:+.3f}"
+                       for n in ("Cyb", "Cyp", "Cyda", "Clda"))
+    flip = ("case III flips the sign of Cnda as in the seed"
+            if holds["case III flips the sign of Cnda"] else
+            f"case III does not flip Cnda (ours {o3['Cnda']:+.4f}, seed {s3['Cnda'][0]:+.4f})")
+    why = "; ".join(f"{n}: {LAG_WHAT[d]} alone gives {share:.0f} % of the shift"
+                    for n, (d, share, _) in drivers.items()
+                    if n in ("Cyb", "Cyp", "Cnp", "Cyda", "Cnda", "Cnr", "Clda"))
+    return (f"Agrees: {'; '.join(agree) if agree else 'nothing'}. Differs: the sizes "
+            f"(case III: {sizes}); Cyb, Cyp and the aileron derivatives move much further "
+            f"than in the seed (case II: {larger}); {flip}. Why, from the lag-by-lag "
+            f"decomposition: {why}. The aileron-sidewash lag is the reconstructed quantity "
+            "behind most of the difference: its steady size is pinned by the seed's Table 2 "
+            "(k8 a_v dsig/dda = 0.1209, through the calibrated C_L_delta_a), but its time "
+            "scale (an S-curve reaching the fin at t ~ 2 l_v/u, from our Biot-Savart geometry "
+            "and the Eq. 2 fit) is ours; the seed's lost Fig. 3 fixed it. We did not tune the "
+            "model to force agreement.")
+
+
+def _reading(truth, by, drivers) -> str:
+    r = by["I", 0.0].result
+    worst = max(abs(_pct(r.value(n), truth[n])) for n in truth if truth[n] and n in NAMES)
+    return (f"Noise-free case I recovers the truth to {worst:.1e} % at worst (converged in "
+            f"{r.iterations} iterations). Cases II and III share every non-aileron estimate "
+            "(one model reparametrised); their aileron estimates differ by the Eq. 18 offsets.")
