@@ -89,7 +89,8 @@ def test_exactly_singular_matrix_gives_non_finite_values_not_an_error():
 
 # ----------------------------------------------------------------------------- workspace
 def _reference_workspace(model, theta, omega):
-    """A, B, C, Cd, D of spec section 4 assembled densely from the aircraft's constants."""
+    """A, B, C, Cd, D of the lateral equations (the seed's Eqs. 15-16, with k1..k11 of the
+    aircraft's constants) assembled densely, entry by entry."""
     k, d = model.constants, model.parameter_set.full(theta)
     names = model.parameter_set.names
     nb, nw = d.shape[0], omega.size

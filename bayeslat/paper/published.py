@@ -1,7 +1,8 @@
 """The seed paper's published numbers (Singh & Raisinghani), for side-by-side tables.
 
-Read from the OCR copy; signs reconstructed as spec section 2 and 8 describe: the true
-values with the signs of the physics; estimates with the sign of the true value except
+Read from the OCR copy, with the signs reconstructed: the true values
+with the signs of the physics and of the text (case III flips the sign of Cnda) and of
+Table 2, which is printed with signs; estimates with the sign of the true value except
 where Table 2's arithmetic fixes them (case II Cyda = -0.0301 - (-0.1209) = +0.0908,
 case III Cyda = -0.0362; case II Cnda = 0.0142 - 0.0557 = -0.0415, case III Cnda =
 +0.0151: case III flips its sign). Case I recovers the truth with zero bounds at zero
