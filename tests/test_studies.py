@@ -141,17 +141,16 @@ def test_every_study_is_a_package_module_with_a_script():
 
 
 def test_package_data_covers_every_file_besides_the_modules():
-    """A non-editable install ships the modules and the package-data globs only: every
-    other file in the package (aircraft, Twin Otter data, notebooks) must match a glob."""
+    """A non-editable install ships the .py files and the package-data globs only: every
+    other file in the package (aircraft, Twin Otter data) must match a glob."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert config["packages"]["find"] == {"include": ["bayeslat*"]}   # notebooks/ included
     shipped = {path for package, patterns in config["package-data"].items()
                for pattern in patterns
                for path in (ROOT / package.replace(".", "/")).glob(pattern)}
-    excluded = {ROOT / name.replace(".", "/") for name in config["packages"]["find"]["exclude"]}
     needed = [p for p in (ROOT / "bayeslat").rglob("*")
-              if p.is_file() and "__pycache__" not in p.parts
-              and (p.suffix != ".py" or p.parent in excluded)]
-    assert len(needed) >= 9
+              if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".py", ".pyc")]
+    assert len(needed) >= 6
     assert [p for p in needed if p not in shipped] == []
 
 
