@@ -62,6 +62,7 @@ import numpy as np
 
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.likelihood import Likelihood
+from bayeslat.datasets.twin_otter import data_folder
 
 #: the case I problem of the log-likelihood and ESS figures
 CASE_I = {"aircraft": "navion-sweep30", "duration": 60.0, "band": (0.1, 10.5),
@@ -340,17 +341,12 @@ def _resized(data: FrequencyData, n: int) -> FrequencyData:
                          band=(float(omega[0]), float(omega[-1])), source=data.source)
 
 
-def _data_folder() -> Path:
-    here = Path(__file__).resolve().parents[1]
-    return Path(os.environ.get("BAYESLAT_DATA", here / ".." / "shared" / "data")) / "twin-otter"
-
-
 def _twin_otter(quick: bool) -> dict:
     from bayeslat.data.sidpac import load_twin_otter
     from bayeslat.inference.mle import equation_error_start, fit
     from bayeslat.model.lateral import LateralModel
 
-    folder = _data_folder()
+    folder = data_folder()
     mat, ref = folder / "totter_f1_017_data.mat", folder / "reference.json"
     if not (mat.is_file() and ref.is_file()):
         return {"twin_otter_mle_s": None, "sidpac_fdoe_reference_s": SIDPAC_FDOE_REFERENCE_S,

@@ -138,8 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_output(p, "LOOP.json to write")
 
     p = sub.add_parser("study", help="run a study (bayeslat list studies) and write its report",
-                       description="Run a study script of studies/ and write its tables, "
-                       "figures and report into a folder.")
+                       description="Run a study of the seed paper's reproduction (shipped "
+                       "with the package) and write its tables, figures and report into a "
+                       "folder.")
     p.add_argument("name", help="study name, or 'paper' for all of them")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output folder (default: report/NAME)")
@@ -148,11 +149,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="paper: reuse the studies an interrupted run finished")
     p.add_argument("--scheduler", default=None,
-                   help="run study grids on the Dask scheduler at this address")
+                   help="run the studies' tasks on the Dask scheduler at this address")
     p.add_argument("--dask-workers", type=_positive(int), default=None,
-                   help="run study grids on a local Dask cluster of N workers")
+                   help="run the studies' tasks on a local Dask cluster of N workers")
     p.add_argument("--processes", type=_positive(int), default=None,
-                   help="local process pool size for study grids (1 = serial)")
+                   help="local process pool size for the studies' tasks (1 = serial)")
 
     p = sub.add_parser("bench", help="print benchmark figures as one JSON object")
     p.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
@@ -322,10 +323,8 @@ def _cmd_list(args) -> int:
         for name, text in EFFECT_KINDS.items():
             print(f"{name:28s} {text}")
     else:
-        try:
-            from bayeslat.paper.runner import STUDIES
-        except ImportError:
-            STUDIES = {}
+        from bayeslat.paper.runner import STUDIES
+
         for name, text in STUDIES.items():
             print(f"{name:12s} {text}")
     return 0

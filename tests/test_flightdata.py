@@ -3,13 +3,13 @@
 import csv
 import io
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.io
 
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.errors import DataError, OutputExistsError
 from bayeslat.data.condition import aircraft_from_flight_data
 from bayeslat.data.csv import read_csv, write_csv
@@ -19,7 +19,7 @@ from bayeslat.data.record import FlightData, validate
 from bayeslat.data.sidpac import load_twin_otter
 
 COLUMNS = ["t", "beta", "p", "r", "phi", "ay", "dr", "da"]
-TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) / "twin-otter"
+TWIN_OTTER = data_folder()
 needs_twin_otter = pytest.mark.skipif(not (TWIN_OTTER / "totter_f1_017_data.mat").exists(),
                                       reason="Twin Otter data not available")
 

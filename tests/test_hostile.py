@@ -35,6 +35,7 @@ from hypothesis import strategies as st
 
 from bayeslat.names import DERIVATIVE_NAMES
 from bayeslat.aircraft import load_aircraft
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.cli import main
 from bayeslat.errors import AircraftError, BayeslatError, DataError
 from bayeslat.data.condition import aircraft_from_flight_data
@@ -45,8 +46,7 @@ from bayeslat.data.record import REQUIRED_COLUMNS, UNITS
 from bayeslat.data.sidpac import load_twin_otter
 from bayeslat.sim.simulate import simulate_flight
 
-TWIN_OTTER = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[2] / "shared" / "data")) \
-    / "twin-otter" / "totter_f1_017_data.mat"
+TWIN_OTTER = data_folder() / "totter_f1_017_data.mat"
 
 DT = 0.05
 N_ROWS = 201          # 10 s at 0.05 s

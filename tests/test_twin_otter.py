@@ -2,8 +2,6 @@
 
 import json
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,10 +9,11 @@ import pytest
 from bayeslat.data.sidpac import load_twin_otter
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.data.frequency import FrequencyData
+from bayeslat.datasets.twin_otter import data_folder
 from bayeslat.inference.mle import equation_error_start, fit, prediction_error
 from bayeslat.model.lateral import LateralModel
 
-DATA = Path(os.environ.get("BAYESLAT_DATA", Path(__file__).parents[1] / ".." / "shared" / "data")) / "twin-otter"
+DATA = data_folder()
 pytestmark = pytest.mark.skipif(not (DATA / "reference.json").exists(),
                                 reason="Twin Otter data not found")
 # bayeslat's aileron sign is SIDPAC's negated: the aileron derivatives flip sign.
