@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from bayeslat.errors import BayeslatError
-from bayeslat.names import CASES, NOISE_FORMS, POSTERIOR_NOISE
+from bayeslat.names import CASES, NOISE_FORMS, POSTERIOR_NOISE, PROCESS_NOISE_MODES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -71,6 +71,10 @@ def _add_data_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", choices=NOISE_FORMS, default=None,
                    help="noise covariance form (default: sidpac for .mat, reproducing "
                    "SIDPAC's fdoe weighting; diagonal otherwise)")
+    p.add_argument("--process-noise", choices=PROCESS_NOISE_MODES, default=None,
+                   help="model turbulence in the noise: auto = when the data show it "
+                   "(likelihood-ratio test), on, or off (default: auto; off with --noise "
+                   "sidpac, so that SIDPAC reproductions stay as they are)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -219,16 +223,24 @@ def _cmd_estimate(args) -> int:
     return 0
 
 
+def _process_noise_mode(args, noise: str) -> str:
+    mode = getattr(args, "process_noise", None)
+    if mode is None:
+        return "off" if noise == "sidpac" else "auto"
+    return mode
+
+
 def _fit_for_cli(args, **fit_options):
     """Refuse to clobber, load the data, build the likelihood, fit: (likelihood, MLE)."""
     from bayeslat.atomic import check_writable
+    from bayeslat.inference.estimate import estimate
     from bayeslat.inference.likelihood import Likelihood
-    from bayeslat.inference.mle import equation_error_start, fit
 
     check_writable(args.output, args.force)
     _, model, fdata, noise = _load_for_estimation(args)
     likelihood = Likelihood(model, fdata, noise=noise)
-    return likelihood, fit(likelihood, equation_error_start(likelihood), **fit_options)
+    return likelihood, estimate(likelihood, process_noise=_process_noise_mode(args, noise),
+                                **fit_options)
 
 
 def _print_warnings(warnings) -> None:

@@ -42,3 +42,5 @@ POSTERIOR_NOISE = ("plugin", "marginal")
 #: read inertial rates); process noise enters the roll or yaw equation as an angular
 #: acceleration (rad/s^2)
 DISTURBANCES = ("beta_gust", "p_gust", "r_gust", "p_process", "r_process")
+#: when the likelihood models turbulence: by evidence, always, never
+PROCESS_NOISE_MODES = ("auto", "on", "off")

@@ -27,9 +27,11 @@ CROSSCHECK_SD_RATIO = (0.8, 1.25)
 
 
 def crosscheck(fit_result: FitResult, posterior_result: PosteriorResult) -> list[dict]:
-    """Posterior against MLE and CRB, per parameter.
+    """Posterior against MLE and its recommended bound, per parameter.
 
-    Each row: ``parameter, mean, sd, mle, crb, shift_crb = (mean - MLE)/CRB,
+    The bound is ``fit_result.bounds`` (the white-noise CRB on the natural grid; the
+    grid-corrected or process-noise bound where the fit formed one); the keys keep the
+    name ``crb``. Each row: ``parameter, mean, sd, mle, crb, shift_crb = (mean - MLE)/CRB,
     sd_crb = sd/CRB, skewness`` (sample standardised third moment), ``flagged`` and
     ``reason``. A row is flagged when ``|shift_crb| > 0.2`` or ``sd_crb`` lies outside
     [0.8, 1.25] (or there is no CRB): there the posterior is not the Gaussian the bound
@@ -41,7 +43,7 @@ def crosscheck(fit_result: FitResult, posterior_result: PosteriorResult) -> list
     skew = stats.skew(posterior_result.flat, axis=0)
     rows = []
     for i, name in enumerate(fit_result.names):
-        crb, mle = float(fit_result.crb[i]), float(fit_result.values[i])
+        crb, mle = float(fit_result.bounds[i]), float(fit_result.values[i])
         with np.errstate(divide="ignore", invalid="ignore"):
             shift, ratio = (mean[i] - mle) / crb, sd[i] / crb
         reasons = []

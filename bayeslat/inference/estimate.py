@@ -29,10 +29,10 @@ from bayeslat.errors import ModelError
 from bayeslat.inference.likelihood import Likelihood, information
 from bayeslat.inference.mle import FitResult, equation_error_start, fit, grid_corrected
 from bayeslat.inference.process_noise import NoiseState, ProcessNoiseLikelihood
+from bayeslat.names import PROCESS_NOISE_MODES
 
 #: channels tried by default, in order: a lateral gust, then process noise on p and r
 CANDIDATES = ("beta_gust", "p_process", "r_process")
-PROCESS_NOISE_MODES = ("auto", "on", "off")
 ALPHA = 0.01
 
 
@@ -150,8 +150,11 @@ def _result(L: Likelihood, white: FitResult, best, decision: dict) -> FitResult:
         noise_bounds[f"{c}.sigma2"] = _finite(sd_all[n + 5 + k])
         noise_bounds[f"{c}.tau_s"] = _finite(sd_all[n + 5 + P.nc + k] * state.tau[k])
     _, _, S, J = P.score_and_information(psi)[1:]
-    bound, method = grid_corrected(sd_all[:n], J, S, L.data,
-                                   "process-noise Cramer-Rao bound (joint with the noise model)")
+    cov_bound, method = grid_corrected(cov_all[:n, :n], J, S, L.data,
+                                       "process-noise Cramer-Rao bound (joint with the noise "
+                                       "model)")
+    bound = np.sqrt(np.clip(np.diag(cov_bound), 0, None))
+    bound[~np.isfinite(sd_all[:n])] = np.nan
     # the white-noise bound at this estimate, for comparison
     v = L.residuals(theta)
     R = L.noise_covariance(v)
@@ -176,7 +179,8 @@ def _result(L: Likelihood, white: FitResult, best, decision: dict) -> FitResult:
                    iterations=white.iterations + iterations, log_likelihood=ll,
                    warnings=warnings, recommended=bound, bound_method=method,
                    noise_model=model_dict, noise_state=state,
-                   information={"fisher": F, "names": names})
+                   information={"fisher": F, "names": names, "curvature": F[:n, :n],
+                                "recommended_covariance": cov_bound})
 
 
 def _finite(x):

@@ -48,22 +48,27 @@ def score_covariance(J: np.ndarray, S: np.ndarray, omega: np.ndarray,
     return A, B
 
 
-def grid_factors(J: np.ndarray, S: np.ndarray, omega: np.ndarray, duration: float,
-                 informative: np.ndarray | None = None) -> np.ndarray:
-    """Per parameter: sandwich sd / independent-bins sd (1 on the natural grid, white noise).
-
-    ``informative`` (P,) leaves out parameters without information (factor 1 there).
-    """
+def sandwich_covariance(J: np.ndarray, S: np.ndarray, omega: np.ndarray, duration: float,
+                        informative: np.ndarray | None = None) -> np.ndarray:
+    """A^-1 B A^-1 (P, P) of the module docstring; NaN rows/columns where ``informative``
+    (P,) is False (parameters without information)."""
     P = J.shape[-1]
     keep = np.ones(P, bool) if informative is None else np.asarray(informative, bool)
-    out = np.ones(P)
-    if not keep.any():
-        return out
-    A, B = score_covariance(J[..., keep], S, omega, duration)
-    Ainv = np.linalg.pinv(A)
-    sandwich = np.diag(Ainv @ B @ Ainv)
-    plain = np.diag(Ainv)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.sqrt(np.clip(sandwich, 0, None) / plain)
-    out[keep] = np.where(np.isfinite(ratio), ratio, 1.0)
+    out = np.full((P, P), np.nan)
+    if keep.any():
+        A, B = score_covariance(J[..., keep], S, omega, duration)
+        Ainv = np.linalg.pinv(A)
+        out[np.ix_(keep, keep)] = Ainv @ B @ Ainv
+    return out
+
+
+def independent_covariance(J: np.ndarray, S: np.ndarray, informative=None) -> np.ndarray:
+    """A^-1, the covariance the bins' independence would give (NaN where not informative)."""
+    P = J.shape[-1]
+    keep = np.ones(P, bool) if informative is None else np.asarray(informative, bool)
+    out = np.full((P, P), np.nan)
+    if keep.any():
+        Jk = J[..., keep]
+        A = 2 * np.real(np.einsum("kip,kij,kjq->pq", Jk.conj(), np.linalg.inv(S), Jk))
+        out[np.ix_(keep, keep)] = np.linalg.pinv(A)
     return out

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bayeslat.inference.grid_bounds import grid_factors
+from bayeslat.inference.grid_bounds import independent_covariance, sandwich_covariance
 from bayeslat.inference.likelihood import Likelihood, information, score
 from bayeslat.names import OUTPUT_NAMES
 
@@ -166,8 +166,10 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         cov_c = _coloured_covariance(J, v, Sinv, cov, max_lag)
         crb_col = np.sqrt(np.clip(np.diag(cov_c), 0, None))
         crb_col[~np.isfinite(crb)] = np.nan
-    recommended, method = grid_corrected(crb, J, np.broadcast_to(S, (L.data.m,) + S.shape),
-                                         L.data, "Cramer-Rao bound (white noise)")
+    recommended_cov, method = grid_corrected(cov, J, np.broadcast_to(S, (L.data.m,) + S.shape),
+                                             L.data, "Cramer-Rao bound (white noise)")
+    recommended = np.sqrt(np.clip(np.diag(recommended_cov), 0, None))
+    recommended[~np.isfinite(crb)] = np.nan
     at_bound = [n for n, x, a, b in zip(L.names, theta, lo, hi) if x <= a or x >= b]
     if at_bound:
         warnings.append(f"estimate at its bound: {', '.join(at_bound)}")
@@ -178,23 +180,30 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         names=L.names, values=theta, crb=crb, covariance=cov, correlation=corr,
         noise_covariance=S, converged=converged, iterations=it, cost=cost,
         log_likelihood=ll, n_model=L.n_model, fixed=fixed, warnings=tuple(warnings),
-        crb_coloured=crb_col, information={"fisher": F}, recommended=recommended,
-        bound_method=method)
+        crb_coloured=crb_col, recommended=recommended, bound_method=method,
+        information={"fisher": F, "curvature": F, "recommended_covariance": recommended_cov})
 
 
-def grid_corrected(bound: np.ndarray, J: np.ndarray, S: np.ndarray, data,
+def grid_corrected(cov: np.ndarray, J: np.ndarray, S: np.ndarray, data,
                    method: str) -> tuple[np.ndarray, str]:
-    """``bound`` times the sandwich factor of the grid's bin correlation (1 on the natural
-    grid), and the sentence that says how it was formed."""
+    """``cov`` (the covariance the bins' independence gives) corrected for the grid's bin
+    correlation by the sandwich factors (unchanged on the natural grid), and the sentence
+    that says how it was formed."""
     spacing = np.min(np.diff(data.omega)) if data.m > 1 else np.inf
     natural = 2 * math.pi / data.duration
     if spacing >= 0.99 * natural:
-        return bound, method + ", natural grid 2 pi k/T (bins independent)"
-    factors = grid_factors(J, S, data.omega, data.duration, np.isfinite(bound))
-    return bound * factors, (
+        return cov, method + ", natural grid 2 pi k/T (bins independent)"
+    informative = np.isfinite(np.diag(cov))
+    sandwich = sandwich_covariance(J, S, data.omega, data.duration, informative)
+    plain = independent_covariance(J, S, informative)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factors = np.sqrt(np.clip(np.diag(sandwich), 0, None) / np.diag(plain))
+    factors = np.where(np.isfinite(factors), factors, 1.0)
+    corrected = cov * np.outer(factors, factors)
+    return corrected, (
         method + f", corrected for the correlation of bins on the {spacing:.4g} rad/s grid "
         f"(finer than 2 pi/T = {natural:.4g} rad/s; sandwich factors "
-        f"{np.min(factors):.2f}-{np.max(factors):.2f})")
+        f"{np.min(factors[informative]):.2f}-{np.max(factors[informative]):.2f})")
 
 
 def _lm_fixed_noise(L, theta, v, J, S, lo, hi, max_steps, rtol, step_tol, state):
@@ -427,7 +436,8 @@ def _boundary_regressors(L: Likelihood) -> np.ndarray | None:
 
 
 def fit_json(result: FitResult, likelihood: Likelihood) -> dict:
-    """The FIT.json document of interfaces.md for a fit."""
+    """The FIT.json document of a fit: per parameter value, crb (white-noise bound), bound
+    (the recommended one), fixed; the noise model; the labelled correlation matrix."""
     model, data = likelihood.model, likelihood.data
     params = result.as_dict()
     return {
@@ -448,8 +458,12 @@ def fit_json(result: FitResult, likelihood: Likelihood) -> dict:
         "free_parameters": list(result.names),
         "noise_covariance": np.real(result.noise_covariance).tolist(),
         "outputs": list(OUTPUT_NAMES),
-        "correlation": [[_finite_or_none(c) for c in row] for row in result.correlation],
+        "correlation": {"parameters": list(result.names[:result.n_model]),
+                        "matrix": [[_finite_or_none(c) for c in row[:result.n_model]]
+                                   for row in result.correlation[:result.n_model]]},
         "warnings": list(result.warnings),
+        "bound_method": result.bound_method,
+        "noise_model": result.noise_model or {"decision": "off", "mode": "off"},
         "source": data.source,
         "aileron_sign": data.settings.get("aileron_sign", "bayeslat") + ": positive da gives "
                         "a positive rolling moment (SIDPAC's Clda, Cnda have the opposite sign)",

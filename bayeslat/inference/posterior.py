@@ -15,8 +15,18 @@ Priors (explicit, bounded, independent uniform):
   enough to be a proper prior);
 * ``prior_bounds={name: (lower, upper)}`` overrides any of them.
 
-Noise: ``"plugin"`` (default) holds S at the MLE's noise covariance; ``"marginal"``
-integrates a diagonal S out with a Jeffreys prior (see :class:`Posterior`).
+Noise: ``"plugin"`` (default) holds S at the MLE's noise covariance (and, when the fit
+modelled turbulence, the fitted disturbance spectra: S_k(theta) then follows the model's
+disturbance transfer); ``"marginal"`` integrates a diagonal S out with a Jeffreys prior
+(see :class:`Posterior`).
+
+Where the fit's recommended covariance differs from the inverse curvature of the
+plug-in likelihood — on a grid finer than 2 pi/T, whose bins are correlated, and with
+process noise, where the noise parameters' uncertainty widens the bounds — the
+likelihood is curvature-adjusted (Chandler & Bate 2007): l_adj(theta) =
+l(theta_hat + C (theta - theta_hat)) with C^T H C = Sigma^-1, H the curvature and Sigma the
+recommended covariance, so that the posterior's spread is the one the bounds state while
+its shape away from the optimum is the likelihood's own.
 
 Sampling is :func:`bayeslat.inference.sampler.sample`; it returns a :class:`PosteriorResult`.
 """
@@ -31,6 +41,7 @@ import numpy as np
 from bayeslat.errors import ModelError
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import FitResult
+from bayeslat.inference.process_noise import ProcessNoiseLikelihood
 
 NOISE_TREATMENTS = ("plugin", "marginal")
 
@@ -85,6 +96,11 @@ class Posterior:
         self.likelihood, self.fit_result, self.noise = likelihood, fit_result, noise
         self.names: tuple[str, ...] = tuple(likelihood.names)
         self.noise_covariance = np.asarray(fit_result.noise_covariance)
+        state = fit_result.noise_state
+        self._process_noise = None
+        if noise == "plugin" and state is not None and len(state.channels):
+            self._process_noise = (ProcessNoiseLikelihood(likelihood, state.channels), state)
+        self.adjustment = _curvature_adjustment(fit_result) if noise == "plugin" else None
         self.lower, self.upper, self.prior_source = self._prior(
             prior_bounds or {}, float(nuisance_width))
         self._log_volume = float(np.sum(np.log(self.upper - self.lower)))
@@ -154,10 +170,15 @@ class Posterior:
 
     def log_likelihood(self, theta: np.ndarray) -> np.ndarray:
         """The likelihood's log-likelihood for a batch ``(nb, n)``: ``(nb,)``."""
-        batch = self._batch(theta)
         if self.noise == "plugin":
-            return self.likelihood.loglike(batch, self.noise_covariance)
-        return self.likelihood.marginal_loglike(batch)
+            return self.log_likelihood_per_frequency(theta).sum(axis=-1)
+        return self.likelihood.marginal_loglike(self._batch(theta))
+
+    def _adjusted(self, batch: np.ndarray) -> np.ndarray:
+        if self.adjustment is None:
+            return batch
+        centre = self.fit_result.values
+        return centre + (batch - centre) @ self.adjustment.T
 
     def log_likelihood_per_frequency(self, theta: np.ndarray) -> np.ndarray:
         """Pointwise log-likelihood per frequency for LOO: ``(nb, m)``.
@@ -171,6 +192,10 @@ class Posterior:
         batch = self._batch(theta)
         L = self.likelihood
         if self.noise == "plugin":
+            batch = self._adjusted(batch)
+            if self._process_noise is not None:
+                P, state = self._process_noise
+                return P.batch_per_frequency(batch, state)
             return L.per_frequency_loglike(batch, self.noise_covariance)
         v = L.residuals(batch)                                        # (nb, m, 5)
         s_hat = np.real(np.diagonal(L.noise_covariance(v), axis1=-2, axis2=-1))
@@ -202,6 +227,28 @@ class Posterior:
                 "prior": "independent uniform",
                 "prior_lower": self.lower.tolist(), "prior_upper": self.upper.tolist(),
                 "prior_source": list(self.prior_source)}
+
+
+def _curvature_adjustment(fit_result: FitResult) -> np.ndarray | None:
+    """C with C^T H C = Sigma^-1 (module docstring), or None when Sigma = H^-1 already."""
+    info = fit_result.information
+    target, H = info.get("recommended_covariance"), info.get("curvature")
+    if target is None or H is None:
+        return None
+    target, H = np.asarray(target, float), np.asarray(H, float)
+    keep = np.isfinite(np.diag(target)) & np.isfinite(np.diag(H)) & (np.diag(H) > 0)
+    idx = np.flatnonzero(keep)
+    Hk, Tk = H[np.ix_(idx, idx)], target[np.ix_(idx, idx)]
+    if np.allclose(Tk @ Hk, np.eye(idx.size), atol=1e-6):
+        return None
+    try:
+        lh = np.linalg.cholesky(Hk)
+        lt = np.linalg.cholesky(np.linalg.inv(Tk))
+    except np.linalg.LinAlgError:
+        return None
+    C = np.eye(H.shape[0])
+    C[np.ix_(idx, idx)] = np.linalg.solve(lh.T, lt.T)
+    return C
 
 
 @dataclass(frozen=True, eq=False)

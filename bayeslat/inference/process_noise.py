@@ -144,6 +144,39 @@ class ProcessNoiseLikelihood:
     def loglike(self, psi: np.ndarray) -> float:
         return float(self.per_frequency_loglike(psi).sum())
 
+    def batch_per_frequency(self, theta: np.ndarray, state: NoiseState) -> np.ndarray:
+        """ln p_k for a batch of theta ``(nb, n)`` at a fixed noise model: ``(nb, m)``.
+
+        With R diagonal, S_k = R + G_k D_k G_k^H (D_k = T diag Phi_c) is a low-rank update,
+        so by the Woodbury identity, with u = G^H R^-1 v and K = D^-1 + G^H R^-1 G,
+        v^H S^-1 v = v^H R^-1 v - u^H K^-1 u and det S = det R det D det K: no 5 x 5
+        factorisation per walker and frequency. Channels at zero intensity drop out.
+        """
+        L, d = self.L, self.L.data
+        th, Dx = L._split(np.asarray(theta, float))
+        keep = state.sigma2 > 0
+        channels = tuple(c for c, k in zip(self.channels, keep) if k)
+        Y, _, _, G, _ = L.model.response_and_disturbances(
+            th, d.omega, d.U, Dx, channels, duration=d.duration)
+        v = d.Z - Y                                                     # (nb, m, 5)
+        rinv = 1.0 / state.R
+        quad = np.einsum("bki,i->bk", v.real ** 2 + v.imag ** 2, rinv)
+        logdet = np.sum(np.log(math.pi * state.R))
+        if channels:
+            D = d.duration * state.phi(d.omega)[:, keep]                # (m, nc)
+            u = np.einsum("bkic,i,bki->bkc", G.conj(), rinv, v)
+            K = np.einsum("bkic,i,bkid->bkcd", G.conj(), rinv, G)
+            K[..., range(len(channels)), range(len(channels))] += 1.0 / D
+            if len(channels) == 1:
+                quad = quad - np.abs(u[..., 0]) ** 2 / np.real(K[..., 0, 0])
+                logdet = logdet + np.log(np.real(K[..., 0, 0]))
+            else:
+                quad = quad - np.real(np.einsum("bkc,bkc->bk", u.conj(),
+                                                np.linalg.solve(K, u[..., None])[..., 0]))
+                logdet = logdet + np.linalg.slogdet(K)[1]
+            logdet = logdet + np.sum(np.log(D), axis=-1)
+        return -quad - logdet
+
     def score_and_information(self, psi: np.ndarray):
         """(l, dl/dpsi, Fisher information, S_k, J) at psi (see the module docstring)."""
         theta, state = self.unpack(np.asarray(psi, float))

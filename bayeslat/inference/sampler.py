@@ -230,10 +230,11 @@ def _starting_ball(posterior: Posterior, walkers: int, scale: float,
                    rng: np.random.Generator) -> np.ndarray:
     fr = posterior.fit_result
     width = posterior.upper - posterior.lower
-    known = np.isfinite(fr.crb) & (fr.crb > 0)
+    known = np.isfinite(fr.bounds) & (fr.bounds > 0)
     cov = np.diag(np.where(known, 0.0, (1e-4 * width) ** 2))
     idx = np.flatnonzero(known)
-    cov[np.ix_(idx, idx)] = np.asarray(fr.covariance)[np.ix_(idx, idx)] * scale ** 2
+    target = fr.information.get("recommended_covariance", fr.covariance)
+    cov[np.ix_(idx, idx)] = np.asarray(target)[np.ix_(idx, idx)] * scale ** 2
     start = rng.multivariate_normal(fr.values, cov, size=walkers, method="eigh")
     margin = 1e-9 * width
     return np.clip(start, posterior.lower + margin, posterior.upper - margin)
