@@ -20,6 +20,7 @@ reported estimate.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -28,7 +29,7 @@ from scipy.stats import chi2
 from bayeslat.errors import ModelError
 from bayeslat.inference.likelihood import Likelihood, information
 from bayeslat.inference.mle import FitResult, equation_error_start, fit, grid_corrected
-from bayeslat.inference.process_noise import NoiseState, ProcessNoiseLikelihood
+from bayeslat.inference.process_noise import LOG_TAU_BOUNDS, NoiseState, ProcessNoiseLikelihood
 from bayeslat.names import PROCESS_NOISE_MODES
 
 #: channels tried by default, in order: a lateral gust, then process noise on p and r
@@ -168,6 +169,14 @@ def _result(L: Likelihood, white: FitResult, best, decision: dict) -> FitResult:
         corr = cov / np.outer(sd, sd)
     model_dict = dict(decision)
     model_dict.update(state.as_dict(noise_bounds))
+    for k, c in enumerate(state.channels):
+        entry = model_dict["disturbances"][c]
+        tau_bound = noise_bounds.get(f"{c}.tau_s")
+        at_limit = not (LOG_TAU_BOUNDS[0] < math.log(state.tau[k]) < LOG_TAU_BOUNDS[1])
+        if state.sigma2[k] > 0 and (at_limit or tau_bound is None or tau_bound > state.tau[k]):
+            entry["note"] = ("the time constant is poorly identified (the spectrum's corner "
+                             "lies outside the band): the data fix the spectrum level in the "
+                             "band, not sigma and tau separately")
     model_dict["log_likelihood_white"] = float(white.log_likelihood)
     warnings = tuple(w for w in white.warnings if "not converged" not in w)
     if not converged:
