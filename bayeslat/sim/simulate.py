@@ -5,47 +5,56 @@ builds its state equations from the aircraft data and integrates them in time, w
 unsteady terms as Duhamel convolutions of the indicial functions (seed Eqs. 5-9). It
 does not use the frequency-domain model (``bayeslat.model.lateral``), which is tested against it.
 
-Equations (SI; x = [beta, p, r, phi], u = [dr, da], w = [dCY, dCl, dCn] increments)::
+Equations (SI; x = [beta, p, r, phi], u = [dr, da], w = [dCY, dCl, dCn] increments;
+disturbances beta_g, p_g, r_g (gusts) and w_p, w_r (process noise), zero unless given)::
 
     beta' = (qS/(mU)) CY + sin(alpha0) p - cos(alpha0) r + (g cos(theta0)/U) phi
-    Ix p' - Ixz r' = q S b Cl,   Iz r' - Ixz p' = q S b Cn,   phi' = p + tan(theta0) r
-    CY = Cyb beta + (Cyp p + Cyr r) b/(2U) + Cydr dr + Cyda da + dCY   (Cl, Cn alike)
+    Ix p' - Ixz r' = q S b Cl + Ix w_p,   Iz r' - Ixz p' = q S b Cn + Iz w_r
+    phi' = p + tan(theta0) r
+    CY = Cyb (beta + beta_g) + (Cyp (p + p_g) + Cyr (r + r_g)) b/(2U) + Cydr dr + Cyda da + dCY
 
-Unsteady increments (spec 3.3, 4), with fin force dCY_fin and sidewash/downwash
-convolutions sigma1 = int d_sigma1(t-tau) beta'(tau) dtau, sigma2 and eps (input da)::
+(Cl, Cn alike). The gusts change the air-relative motion, so every aerodynamic term sees
+them (the unsteady sidewash and the fin angle too, below) and the kinematic terms do
+not; the process noise is an angular acceleration (rad/s^2) of the roll or yaw equation
+before the Ixz coupling is solved. Outputs: the vane reads beta + beta_g, the gyros and
+phi the inertial states, a_y = qS CY/(m g) with the gust in CY ("side_force") or
+(U/g)(beta' - sin(alpha0) p + cos(alpha0) r) - cos(theta0) phi ("kinematic").
+Random disturbances come from :mod:`bayeslat.sim.turbulence`.
 
-    dCY_fin = -(S_v/S) a_v [(sigma1 - ss_beta beta) + sigma2] (+ fin build-up term)
+Unsteady increments, with fin force dCY_fin and sidewash/downwash convolutions
+sigma1 = int d_sigma1(t-tau) beta_a'(tau) dtau of the aerodynamic sideslip
+beta_a = beta + beta_g, sigma2 and eps (input da)::
+
+    dCY_fin = -(S_v/S) a_v [(sigma1 - ss_beta beta_a) + sigma2] (+ fin build-up term)
     dCY = dCY_fin,  dCl = (z_v/b) dCY_fin - (S_t/S)(ybar_t/b) a_t eps,  dCn = -(l_v/b) dCY_fin
 
 Case I uses the full indicial functions, case II their steady values (sigma1 = ss_beta
-beta, sigma2 = ss_sigma_da da, eps = ss_eps da), case III no increments.
+beta_a, sigma2 = ss_sigma_da da, eps = ss_eps da), case III no increments.
 
 The optional fin build-up (seed Eq. 4) adds (S_v/S) int [dC_y(t-tau) + a_v] alpha_f'(tau)
 dtau to dCY_fin, the increment of the build-up fin force over the quasi-steady one, with
-alpha_f = beta + sigma1 + sigma2 as defined in the chosen case (case III: sigma1 = ss_beta
-beta, sigma2 = 0) and a_v the aircraft's fin lift slope.
+alpha_f = beta_a + sigma1 + sigma2 as defined in the chosen case (case III: sigma1 =
+ss_beta beta_a, sigma2 = 0) and a_v the aircraft's fin lift slope.
 
 History: the airplane is at trim (zero perturbation, zero input) for t < 0, so an
-initial state ``x0`` or a nonzero first input is a jump at t = 0 that the convolutions
-see (sigma1(0+) = d_sigma1(0) beta(0)). This matches the Laplace-domain model, where
-sigma1(s) = s L{d_sigma1}(s) beta(s).
+initial state ``x0``, a nonzero first input or a gust's first value is a jump at t = 0
+that the convolutions see (sigma1(0+) = d_sigma1(0) beta_a(0)). This matches the
+Laplace-domain model, where sigma1(s) = s L{d_sigma1}(s) beta_a(s). A random gust is
+stationary from t = 0, the airplane is not: its response starts with a transient.
 
 Numerics
 --------
+- Inputs and disturbances are linear between samples; the disturbances are extra input
+  columns of the same equations.
 - Quasi-steady models (case III, case II; no fin build-up): exact discretisation of the
-  linear equations under a first-order hold of the inputs (inputs linear between
-  samples): one matrix exponential of the augmented matrix, then a recursion. Exact to
-  round-off on the given grid.
+  linear equations under a first-order hold of the inputs: one matrix exponential of the
+  augmented matrix, then a recursion. Exact to round-off on the given grid.
 - Case I (and fin build-up): the rigid-body part keeps the exact first-order-hold step,
   and the increments w(t) are held piecewise linear between the nodes of a grid
-  ``substeps`` times finer than ``t``. The convolutions are product integrals, exact for
-  piecewise-linear beta, alpha_f and da: sigma(t_n) = sum_j dbeta_j Kbar_{n-1-j}, with
-  Kbar_k the average of the kernel over [k h, (k+1) h] (16-point Gauss-Legendre; the
-  simulator only calls the indicial functions). The current interval's weight makes the
-  step implicit in beta_n alone: one scalar linear equation, solved exactly. History sums
-  are numpy dot products; memory is cut after the last interval where the kernel's
-  transient exceeds 1e-9 of its scale (the Lorentzian of Eq. 1 decays like 1/t^2 and
-  keeps full memory). The inputs' convolutions (sigma2, eps) are FFT convolutions.
+  ``substeps`` times finer than ``t``; the convolutions are product integrals, exact for
+  piecewise-linear beta_a, alpha_f and da (:mod:`bayeslat.sim.duhamel`). Inputs and
+  disturbances are interpolated linearly from ``t`` onto that grid, so both grids of the
+  extrapolation below see the same continuous signals.
   The scheme is second order in h (error ratio 4.0 per halving); by default it is run at
   ``substeps`` and ``2 substeps`` and Richardson-extrapolated, which is fourth order.
   Measured (tests/test_simulate.py) against the exact augmented state space that
@@ -59,49 +68,56 @@ Numerics
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import fftconvolve
 
-from bayeslat.errors import DataError, ModelError, NumericalError
+from bayeslat.errors import DataError, ModelError
 from bayeslat.data.flightdata import FlightData
 from bayeslat.aero.forms import UnsteadyForms, steady_value
+from bayeslat.names import AY_FORMS, CASES, DISTURBANCES
+from bayeslat.sim.duhamel import duhamel_run
 from bayeslat.sim.inputs import make_input
+from bayeslat.sim.turbulence import Turbulence, histories
 
-CASES = ("I", "II", "III")
-AY_FORMS = ("side_force", "kinematic")
 _TAIL_KEYS = ("S_v", "a_v", "z_v", "l_v", "S_t", "ybar_t", "a_t")
-_MEMORY_TOL = 1e-9
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(16)
-_GAUSS_X, _GAUSS_W = 0.5 * (_GAUSS_X + 1), 0.5 * _GAUSS_W
+_BETA_GUST = DISTURBANCES.index("beta_gust")
 
 
 @dataclass(frozen=True)
 class StateSpace:
-    """The quasi-steady lateral equations x' = A x + B u + E w, and the side force.
+    """The quasi-steady lateral equations x' = A x + B u + E w + Bd d, and the side force.
 
-    ``E`` maps the coefficient increments w = [dCY, dCl, dCn] into x'. ``cy_x``, ``cy_u``
-    give the quasi-steady CY = cy_x x + cy_u u; ``ay_per_cy`` = qS/(m g) converts CY to
-    a_y in g. ``U``, ``g``, ``alpha0``, ``theta0`` are for the kinematic a_y.
+    ``E`` maps the coefficient increments w = [dCY, dCl, dCn] into x', ``Bd`` the
+    disturbances d (columns in the order of :data:`bayeslat.names.DISTURBANCES`).
+    ``cy_x``, ``cy_u``, ``cy_d`` give the quasi-steady CY = cy_x x + cy_u u + cy_d d;
+    ``ay_per_cy`` = qS/(m g) converts CY to a_y in g. ``U``, ``g``, ``alpha0``,
+    ``theta0`` are for the kinematic a_y.
     """
 
     A: np.ndarray
     B: np.ndarray
     E: np.ndarray
+    Bd: np.ndarray
     cy_x: np.ndarray
     cy_u: np.ndarray
+    cy_d: np.ndarray
     ay_per_cy: float
     U: float
     g: float
     alpha0: float
     theta0: float
 
-    def ay(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, form: str) -> np.ndarray:
-        """a_y in g at samples (rows) of state, input and increments."""
+    def ay(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, form: str,
+           d: np.ndarray | None = None) -> np.ndarray:
+        """a_y in g at samples (rows) of state, input, increments (and disturbances)."""
         if form == "side_force":
-            return self.ay_per_cy * (x @ self.cy_x + u @ self.cy_u + w[:, 0])
+            cy = x @ self.cy_x + u @ self.cy_u + w[:, 0]
+            return self.ay_per_cy * (cy if d is None else cy + d @ self.cy_d)
         beta_dot = x @ self.A[0] + u @ self.B[0] + w @ self.E[0]
+        if d is not None:
+            beta_dot = beta_dot + d @ self.Bd[0]
         return (self.U / self.g * (beta_dot - np.sin(self.alpha0) * x[:, 1] + np.cos(self.alpha0) * x[:, 2])
                 - np.cos(self.theta0) * x[:, 3])
 
@@ -122,11 +138,24 @@ def state_space(aircraft) -> StateSpace:
         [0, 0, 0, 0], [0, 0, 0, 0],
         [0.0, 1.0, np.tan(c.theta0), 0.0],
     ])
+    # disturbance columns of M x' (a gust: its state's aerodynamic column; process noise:
+    # the inertia times a unit angular acceleration) and of CY
+    forcing_d = np.zeros((4, len(DISTURBANCES)))
+    cy_d = np.zeros(len(DISTURBANCES))
+    for k, name in enumerate(DISTURBANCES):
+        state, kind = name.split("_")
+        col = ("beta", "p", "r").index(state)
+        if kind == "gust":
+            forcing_d[:, k] = Q @ coeff_x[:, col]
+            cy_d[k] = coeff_x[0, col]
+        else:
+            forcing_d[col, k] = M[col, col]
     return StateSpace(
         A=np.linalg.solve(M, Q @ coeff_x + kinematics),
         B=np.linalg.solve(M, Q @ coeff_u),
         E=np.linalg.solve(M, Q),
-        cy_x=coeff_x[0], cy_u=coeff_u[0], ay_per_cy=q * S / (m * g),
+        Bd=np.linalg.solve(M, forcing_d),
+        cy_x=coeff_x[0], cy_u=coeff_u[0], cy_d=cy_d, ay_per_cy=q * S / (m * g),
         U=U, g=g, alpha0=c.alpha0, theta0=c.theta0,
     )
 
@@ -156,72 +185,6 @@ def _check_grid(t: np.ndarray, u: np.ndarray) -> float:
     return float(dt)
 
 
-def _kernel_averages(kernel, h: float, n: int) -> np.ndarray:
-    """Averages of ``kernel`` over [k h, (k+1) h], k = 0..n-1 (Gauss-Legendre)."""
-    s = (np.arange(n)[:, None] + _GAUSS_X) * h
-    values = np.asarray(kernel(s.ravel()), dtype=float).reshape(s.shape)
-    return values @ _GAUSS_W
-
-
-def _memory(kbar: np.ndarray, scale: float) -> int:
-    """Number of kernel intervals kept: up to the last one above 1e-9 of ``scale``."""
-    big = np.flatnonzero(np.abs(kbar) > _MEMORY_TOL * max(scale, np.abs(kbar).max()))
-    return int(big[-1]) + 1 if big.size else 1
-
-
-def _finite(name: str, values: np.ndarray) -> np.ndarray:
-    if not np.all(np.isfinite(values)):
-        raise NumericalError(
-            f"indicial function {name} is not finite on the simulation grid (a vortex passing a "
-            "control point with zero passing height? regularise it, spec 3.3)")
-    return values
-
-
-def _convolve_input(indicial, name: str, tf: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """int indicial(t - tau) x'(tau) dtau at the nodes, x linear between them, x(0-) = 0."""
-    h, n = tf[1] - tf[0], tf.size - 1
-    kbar = _finite(name, _kernel_averages(indicial, h, n))
-    out = np.empty(n + 1)
-    out[0] = 0.0
-    out[1:] = fftconvolve(np.diff(x), kbar)[:n]
-    return out + _finite(name, np.asarray(indicial(tf - tf[0]), dtype=float)) * x[0]
-
-
-class _Kernel:
-    """A transient kernel K(t) = indicial(t) - steady, as interval averages and node values."""
-
-    def __init__(self, indicial, steady: float, name: str, tf: np.ndarray):
-        h, n = tf[1] - tf[0], tf.size - 1
-
-        def transient(s):
-            return np.asarray(indicial(s), dtype=float) - steady
-
-        self.bar = _finite(name, _kernel_averages(transient, h, n))
-        self.node = _finite(name, transient(tf - tf[0]))
-        self.length = _memory(self.bar, abs(steady))
-        self.reversed = self.bar[::-1].copy()
-
-    def history(self, n: int, increments: np.ndarray) -> float:
-        """sum_{j < n-1} bar[n-1-j] increments[j], within the memory length."""
-        lo = max(0, n - self.length)
-        if lo >= n - 1:
-            return 0.0
-        size = self.reversed.size
-        return float(self.reversed[size - n + lo:size - 1] @ increments[lo:n - 1])
-
-
-class _Zero:
-    """A kernel that is identically zero (case II/III sidewash, no fin build-up)."""
-
-    bar = np.zeros(1)
-
-    def __init__(self, n: int):
-        self.node = np.zeros(n + 1)
-
-    def history(self, n: int, increments: np.ndarray) -> float:
-        return 0.0
-
-
 def _normalise_case(case) -> str:
     name = str(case).strip().upper()
     if name not in CASES:
@@ -237,7 +200,9 @@ def _default_forms(aircraft) -> UnsteadyForms:
 
 def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None = None,
              ay: str = "side_force", fin_buildup: bool = False, x0=None,
-             substeps: int = 4, extrapolate: bool = True) -> np.ndarray:
+             substeps: int = 4, extrapolate: bool = True,
+             disturbances: Sequence[Turbulence] | Mapping[str, np.ndarray] = (),
+             seed: int | np.random.SeedSequence = 0, return_disturbances: bool = False):
     """Simulate the lateral response to inputs ``u`` on the uniform time grid ``t``.
 
     Parameters
@@ -266,11 +231,23 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     extrapolate : bool
         Richardson-extrapolate the Duhamel scheme from ``substeps`` and ``2 * substeps``
         ((4 z_fine - z_coarse)/3: fourth order instead of second).
+    disturbances : sequence of Turbulence, or mapping of str to array_like
+        Unmeasured disturbances (:data:`bayeslat.names.DISTURBANCES`; see module doc):
+        random ones as :class:`bayeslat.sim.turbulence.Turbulence` specifications drawn
+        with ``seed``, or given time histories ``(n,)`` on ``t`` by channel, in rad,
+        rad/s or rad/s^2, taken as linear between samples. A channel that is zero
+        throughout leaves the result exactly as without it.
+    seed : int or numpy.random.SeedSequence
+        Seed of the random disturbances (:func:`bayeslat.sim.turbulence.histories`).
+    return_disturbances : bool
+        Also return the disturbances' time histories.
 
     Returns
     -------
     numpy.ndarray
         Outputs ``(n, 5)`` = [beta, p, r, phi, ay] in rad, rad/s, rad/s, rad, g.
+    dict of str to numpy.ndarray
+        With ``return_disturbances``: each requested channel's time history ``(n,)``.
     """
     from bayeslat.aircraft import load_aircraft
 
@@ -284,10 +261,48 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float).reshape(4)
     if int(substeps) != substeps or substeps < 1:
         raise ModelError(f"substeps = {substeps}: expected a positive integer")
+    given = _disturbance_histories(disturbances, t, float(aircraft.U), seed)
+    z = _simulate(aircraft, t, u, dt, given, case=case, forms=forms, ay=ay,
+                  fin_buildup=fin_buildup, x0=x0, substeps=int(substeps), extrapolate=extrapolate)
+    return (z, given) if return_disturbances else z
+
+
+def _disturbance_histories(disturbances, t, U, seed) -> dict[str, np.ndarray]:
+    """The disturbances as time histories on ``t``, by channel (drawn or checked)."""
+    if not isinstance(disturbances, Mapping):
+        return histories(tuple(disturbances), t, U, seed)
+    out = {}
+    for name, values in disturbances.items():
+        if name not in DISTURBANCES:
+            raise ModelError(f"unknown disturbance channel {name!r}; expected one of "
+                             f"{', '.join(DISTURBANCES)}")
+        values = np.asarray(values, dtype=float)
+        if values.shape != t.shape or not np.all(np.isfinite(values)):
+            raise DataError(f"disturbance {name}: expected {t.size} finite samples on the time "
+                            f"grid, got shape {values.shape}")
+        out[name] = values
+    return out
+
+
+def _simulate(aircraft, t, u, dt, given, *, case, forms, ay, fin_buildup, x0, substeps,
+              extrapolate) -> np.ndarray:
     ss = state_space(aircraft)
+    d = np.zeros((t.size, len(DISTURBANCES)))
+    for name, values in given.items():
+        d[:, DISTURBANCES.index(name)] = values
+    active = np.flatnonzero(np.any(d != 0, axis=0))   # zero channels: not even round-off
+    d_on, bd_on = d[:, active], ss.Bd[:, active]
+    d = d if active.size else None
+
+    def outputs(x, w):
+        z = np.column_stack((x, ss.ay(x, u, w, ay, d)))
+        if d is not None:
+            z[:, 0] += d[:, _BETA_GUST]          # the vane reads beta + beta_g
+        return z
+
     if case == "III" and not fin_buildup:
-        x = _foh_run(ss.A, ss.B, dt, u, x0)
-        return np.column_stack((x, ss.ay(x, u, np.zeros((t.size, 3)), ay)))
+        x = _foh_run(ss.A, np.column_stack((ss.B, bd_on)), dt, np.column_stack((u, d_on)), x0)
+        return outputs(x, np.zeros((t.size, 3)))
 
     aircraft.require(*_TAIL_KEYS)
     if forms is None:
@@ -298,31 +313,38 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     tail_arm = np.array([0.0, -(aircraft.S_t / aircraft.S) * (aircraft.ybar_t / aircraft.b) * aircraft.a_t, 0.0])
     fin_area = aircraft.S_v / aircraft.S
     b_increments = ss.E @ np.column_stack((fin_arm, tail_arm))  # x' per unit [dCY_fin, eps]
-    b_all = np.column_stack((ss.B, b_increments))
+    b_all = np.column_stack((ss.B, b_increments, bd_on))        # [dr, da, dCY_fin, eps, d...]
 
     if case == "II" and not fin_buildup:
         sigma2 = steady_value(forms.sidewash_aileron) * u[:, 1]
         eps = steady_value(forms.downwash_aileron) * u[:, 1]
         f_fin = -fin_area * aircraft.a_v * sigma2
-        v = np.column_stack((u, f_fin, eps))
-        x = _foh_run(ss.A, b_all, dt, v, x0)
-        w = np.outer(f_fin, fin_arm) + np.outer(eps, tail_arm)
-        return np.column_stack((x, ss.ay(x, u, w, ay)))
+        x = _foh_run(ss.A, b_all, dt, np.column_stack((u, f_fin, eps, d_on)), x0)
+        return outputs(x, np.outer(f_fin, fin_arm) + np.outer(eps, tail_arm))
+
+    beta_gust = np.zeros((t.size, 1)) if d is None else d[:, [_BETA_GUST]]
 
     def run(sub: int) -> np.ndarray:
         h = dt / sub
         tf = t[0] + h * np.arange((t.size - 1) * sub + 1)
-        uf = np.column_stack([np.interp(tf, t, u[:, i]) for i in range(2)])
-        x, f_fin, eps = _duhamel_run(ss, b_all, h, tf, uf, x0, case, forms, fin_buildup,
-                                     fin_area, aircraft.a_v)
+
+        def fine(v):
+            out = np.empty((tf.size, v.shape[1]))
+            for i in range(v.shape[1]):
+                out[:, i] = np.interp(tf, t, v[:, i])
+            return out
+
+        phi, g0, g1 = foh_discretise(ss.A, b_all, h)
+        x, f_fin, eps = duhamel_run(phi, g0, g1, tf, fine(u), fine(d_on),
+                                    fine(beta_gust)[:, 0], x0, case=case, forms=forms,
+                                    fin_buildup=fin_buildup, fin_area=fin_area, a_v=aircraft.a_v)
         return np.column_stack((x, f_fin, eps))[::sub]
 
-    solution = run(int(substeps))
+    solution = run(substeps)
     if extrapolate:  # Richardson: the scheme's error is c h^2 + O(h^4)
-        solution = (4 * run(2 * int(substeps)) - solution) / 3
+        solution = (4 * run(2 * substeps) - solution) / 3
     x, f_fin, eps = solution[:, :4], solution[:, 4], solution[:, 5]
-    w = np.outer(f_fin, fin_arm) + np.outer(eps, tail_arm)
-    return np.column_stack((x, ss.ay(x, u, w, ay)))
+    return outputs(x, np.outer(f_fin, fin_arm) + np.outer(eps, tail_arm))
 
 
 def _foh_run(A, B, h, v, x0):
@@ -334,56 +356,6 @@ def _foh_run(A, B, h, v, x0):
     for n in range(1, v.shape[0]):
         x[n] = phi @ x[n - 1] + forcing[n - 1]
     return x
-
-
-def _duhamel_run(ss, b_all, h, tf, uf, x0, case, forms, fin_buildup, fin_area, a_v):
-    """March the unsteady equations on the fine grid; returns x, dCY_fin and eps at nodes."""
-    n_steps = tf.size - 1
-    da = uf[:, 1]
-    ss_beta = steady_value(forms.sidewash_beta)
-    if case == "I":
-        sidewash = _Kernel(forms.sidewash_beta, ss_beta, "sidewash_beta", tf)
-        sigma2 = _convolve_input(forms.sidewash_aileron, "sidewash_aileron", tf, da)
-        eps = _convolve_input(forms.downwash_aileron, "downwash_aileron", tf, da)
-    else:
-        sidewash = _Zero(n_steps)
-        sigma2 = (steady_value(forms.sidewash_aileron) * da if case == "II" else np.zeros_like(da))
-        eps = (steady_value(forms.downwash_aileron) * da if case == "II" else np.zeros_like(da))
-    buildup = (_Kernel(forms.fin_buildup, -a_v, "fin_buildup", tf) if fin_buildup else _Zero(n_steps))
-
-    phi, g0, g1 = foh_discretise(ss.A, b_all, h)
-    g_fin = g1[:, 2]
-    known = uf[:-1] @ g0[:, :2].T + uf[1:] @ g1[:, :2].T + np.outer(eps[:-1], g0[:, 3]) + np.outer(eps[1:], g1[:, 3])
-
-    x = np.empty((n_steps + 1, 4))
-    f_fin = np.empty(n_steps + 1)
-    d_beta = np.empty(n_steps)
-    d_alpha = np.empty(n_steps)
-    x[0] = x0
-    beta0 = x0[0]
-    s1 = sidewash.node[0] * beta0
-    alpha_jump = (1 + ss_beta) * beta0 + s1 + sigma2[0]
-    alpha_prev = alpha_jump
-    f_fin[0] = fin_area * (-a_v * (s1 + sigma2[0]) + buildup.node[0] * alpha_jump)
-    w0, b0 = sidewash.bar[0], buildup.bar[0]
-    gain_alpha = 1 + ss_beta + w0
-    coef = fin_area * (-a_v * w0 + b0 * gain_alpha)
-    solve = 1.0 / (1.0 - g_fin[0] * coef)
-    for n in range(1, n_steps + 1):
-        beta_prev = x[n - 1, 0]
-        hist1 = -w0 * beta_prev + sidewash.history(n, d_beta) + sidewash.node[n] * beta0
-        rest_alpha = hist1 + sigma2[n]
-        hist_b = buildup.history(n, d_alpha) + buildup.node[n] * alpha_jump
-        rest = fin_area * (-a_v * rest_alpha + b0 * (rest_alpha - alpha_prev) + hist_b)
-        rhs = phi @ x[n - 1] + g0[:, 2] * f_fin[n - 1] + known[n - 1] + g_fin * rest
-        beta = rhs[0] * solve
-        f_fin[n] = coef * beta + rest
-        x[n] = rhs + g_fin * (coef * beta)
-        alpha = gain_alpha * beta + rest_alpha
-        d_beta[n - 1] = beta - beta_prev
-        d_alpha[n - 1] = alpha - alpha_prev
-        alpha_prev = alpha
-    return x, f_fin, eps
 
 
 def add_noise(z, fraction: float, rng_or_seed=0) -> np.ndarray:
@@ -418,7 +390,9 @@ def add_noise(z, fraction: float, rng_or_seed=0) -> np.ndarray:
 def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: float = 0.0,
                     seed: int = 0, duration: float = 30.0, dt: float = 0.02,
                     forms: UnsteadyForms | None = None, ay: str = "side_force",
-                    fin_buildup: bool = False, **input_kw) -> FlightData:
+                    fin_buildup: bool = False, turbulence: Sequence[Turbulence] = (),
+                    turbulence_seed: int = 0, keep_disturbances: bool = False,
+                    **input_kw) -> FlightData:
     """Simulate one maneuver: input form, response, optional noise, as :class:`FlightData`.
 
     Parameters
@@ -441,6 +415,12 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
         a_y output form.
     fin_buildup : bool
         Include the fin side-force build-up.
+    turbulence : sequence of Turbulence
+        Random gusts and process noise (:mod:`bayeslat.sim.turbulence`).
+    turbulence_seed : int
+        Seed of the turbulence (independent of the noise's ``seed``).
+    keep_disturbances : bool
+        Keep the disturbances' time histories as extra channels named by channel.
     **input_kw
         Parameters of the input form.
 
@@ -448,7 +428,9 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
     -------
     FlightData
         Outputs, inputs and metadata (aircraft, case, input, noise, seed, dt, duration,
-        ay_form, fin_buildup, U and the input parameters as ``input_<name>``).
+        ay_form, fin_buildup, U and the input parameters as ``input_<name>``; with
+        turbulence its channels as ``turbulence``, ``turbulence_seed`` and per channel
+        ``turbulence_<channel>_spectrum``, ``_sigma_<unit>``, ``_tau_s`` and ``_L_m``).
     """
     from bayeslat.aircraft import load_aircraft
 
@@ -459,7 +441,9 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
     n = int(round(duration / dt)) + 1
     t = dt * np.arange(n)
     u = make_input(input, t, **input_kw)
-    z = simulate(aircraft, t, u, case=case, forms=forms, ay=ay, fin_buildup=fin_buildup)
+    turbulence = tuple(turbulence)
+    z, given = simulate(aircraft, t, u, case=case, forms=forms, ay=ay, fin_buildup=fin_buildup,
+                        disturbances=turbulence, seed=turbulence_seed, return_disturbances=True)
     if noise > 0:
         z = add_noise(z, noise, seed)
     metadata = {
@@ -469,7 +453,15 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
         "fin_buildup": bool(fin_buildup), "U": float(aircraft.U),
     }
     metadata.update({f"input_{k}": (v if np.isscalar(v) else str(tuple(v))) for k, v in input_kw.items()})
+    if turbulence:
+        metadata["turbulence"] = ",".join(item.channel for item in turbulence)
+        metadata["turbulence_seed"] = int(turbulence_seed)
+        for item in turbulence:
+            metadata.update(item.metadata(float(aircraft.U)))
+    described = f", turbulence {metadata['turbulence']}" if turbulence else ""
     return FlightData(
         t=t, outputs=z, inputs=u, metadata=metadata,
-        source=f"simulated by bayeslat.sim.simulate ({aircraft.name}, case {case}, input {input}, noise {noise})",
+        extra=given if keep_disturbances else {},
+        source=f"simulated by bayeslat.sim.simulate ({aircraft.name}, case {case}, input {input}, "
+               f"noise {noise}{described})",
     )
