@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from bayeslat.errors import BayeslatError
-from bayeslat.names import CASES, NOISE_FORMS, POSTERIOR_NOISE
+from bayeslat.names import CASES, DISTURBANCES, NOISE_FORMS, POSTERIOR_NOISE
 
 
 class _Parser(argparse.ArgumentParser):
@@ -73,6 +73,26 @@ def _add_data_options(p: argparse.ArgumentParser) -> None:
                    "SIDPAC's fdoe weighting; diagonal otherwise)")
 
 
+def _turbulence(text: str):
+    """``CHANNEL:SIGMA:L_M[:SPECTRUM]`` as a :class:`bayeslat.sim.turbulence.Turbulence`."""
+    from bayeslat.sim.turbulence import Turbulence  # scipy-heavy: only when the option is used
+
+    parts = text.split(":")
+    if len(parts) not in (3, 4):
+        raise argparse.ArgumentTypeError(f"'{text}': expected CHANNEL:SIGMA:L_M[:SPECTRUM]")
+    channel, sigma, length = (part.strip() for part in parts[:3])
+    try:
+        sigma_value = float(sigma)
+        length_m = float(length) if length else None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}': SIGMA and L_M must be numbers") from None
+    spectrum = parts[3].strip() if len(parts) == 4 else "dryden1"
+    try:
+        return Turbulence(channel, sigma_value, L=length_m, spectrum=spectrum)
+    except BayeslatError as exc:
+        raise argparse.ArgumentTypeError(f"'{text}': {exc}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     parser = _Parser(prog="bayeslat", description=(
@@ -94,6 +114,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--duration", type=_positive(float), default=30.0, help="record length, s")
     p.add_argument("--dt", type=_positive(float), default=0.02, help="sample interval, s")
+    p.add_argument("--turbulence", type=_turbulence, action="append", default=[],
+                   metavar="CHANNEL:SIGMA:L_M[:SPECTRUM]",
+                   help="a random disturbance (repeatable): CHANNEL one of "
+                   f"{', '.join(DISTURBANCES)}; SIGMA its standard deviation (rad, rad/s or "
+                   "rad/s^2); L_M the scale length in m (tau = L/U; empty for white); "
+                   "SPECTRUM dryden1 (default), dryden2 or white")
+    p.add_argument("--turbulence-seed", type=int, default=0,
+                   help="turbulence seed (independent of the noise seed)")
+    p.add_argument("--keep-disturbances", action="store_true",
+                   help="also write the disturbance time histories as columns named by channel")
     _add_output(p, "output data file (.csv or .nc)")
 
     p = sub.add_parser("estimate", help="maximum-likelihood estimate with Cramer-Rao bounds",
@@ -171,10 +201,14 @@ def _cmd_simulate(args) -> int:
     check_writable(args.output, args.force)
     data = simulate_flight(args.aircraft, input=args.input_form, case=args.case,
                            noise=args.noise, seed=args.seed, duration=args.duration,
-                           dt=args.dt)
+                           dt=args.dt, turbulence=args.turbulence,
+                           turbulence_seed=args.turbulence_seed,
+                           keep_disturbances=args.keep_disturbances)
     write_flight_data(data, args.output, force=args.force)
+    turbulence = (f", turbulence {data.metadata['turbulence']} seed {args.turbulence_seed}"
+                  if args.turbulence else "")
     print(f"wrote {args.output} ({data.t.size} samples, case {args.case}, "
-          f"input {args.input_form}, noise {args.noise:g})", file=sys.stderr)
+          f"input {args.input_form}, noise {args.noise:g}{turbulence})", file=sys.stderr)
     return 0
 
 

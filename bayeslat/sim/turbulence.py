@@ -205,8 +205,15 @@ def histories(turbulence: Sequence[Turbulence], t: np.ndarray, U: float,
     """
     check_channels(turbulence)
     t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise ModelError(f"time grid of shape {t.shape}: expected 1-D with at least 2 samples")
     dt = (t[-1] - t[0]) / (t.size - 1)
-    root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    if isinstance(seed, np.random.SeedSequence):
+        root = seed
+    elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
+        root = np.random.SeedSequence(int(seed))
+    else:
+        raise ModelError(f"turbulence seed {seed!r}: expected an integer >= 0 or a SeedSequence")
     out = {}
     for item in turbulence:
         stream = np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key)
