@@ -286,6 +286,7 @@ def _disturbance_histories(disturbances, t, U, seed) -> dict[str, np.ndarray]:
 
 def _simulate(aircraft, t, u, dt, given, *, case, forms, ay, fin_buildup, x0, substeps,
               extrapolate) -> np.ndarray:
+    """The outputs for checked arguments; ``given`` the disturbances by channel."""
     ss = state_space(aircraft)
     d = np.zeros((t.size, len(DISTURBANCES)))
     for name, values in given.items():

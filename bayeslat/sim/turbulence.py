@@ -27,10 +27,11 @@ sqrt(1 - a^2) n_k, a = exp(-dt/tau).
 Between samples the simulator holds every input, disturbances included, linear. The
 continuous disturbance it integrates is therefore the piecewise-linear interpolant of the
 exact samples, whose spectrum is sinc^4(omega dt/2) sum_m Phi(omega + 2 pi m/dt)
-(sinc x = sin x / x): relative to Phi, about -(omega dt)^2/12 for the Dryden forms where
-omega tau >> 1 (the aliases add (omega dt)^2/12, the hold removes (omega dt)^2/6), and
--(omega dt)^2/6 for white noise; at dt = 0.02 s and 10 rad/s that is -0.3 % and -0.7 %,
-and below 1 rad/s under 1e-4.
+(sinc x = sin x / x). Relative to Phi the hold removes (omega dt)^2/6 and the aliases
+add (omega dt)^2/12 where omega tau >> 1, (dt/tau)^2/12 (dryden1) or (dt/tau)^2/4
+(dryden2) where omega tau << 1, and nothing for white noise. At dt = 0.02 s and 10 rad/s
+that is -0.3 % for the Dryden forms and -0.7 % for white noise; with tau >= 1 s it stays
+within 1e-4 below 1 rad/s.
 
 Seeds: channel ``c`` draws from ``SeedSequence(seed, spawn_key=(i,))``, i its index in
 DISTURBANCES, so one channel's history depends only on the seed, its own specification
