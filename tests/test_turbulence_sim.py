@@ -19,7 +19,7 @@ import pytest
 
 from bayeslat.aircraft import load_aircraft
 from bayeslat.cli import main
-from bayeslat.data.flightdata import read_csv
+from bayeslat.data.csv import read_csv
 from bayeslat.data.fourier import fourier_transform
 from bayeslat.errors import BayeslatError, ModelError
 from bayeslat.model.lateral import LateralModel
