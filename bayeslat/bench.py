@@ -62,6 +62,7 @@ import numpy as np
 
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.likelihood import Likelihood
+from bayeslat.inference.process_noise import NoiseState, ProcessNoiseLikelihood
 from bayeslat.datasets.twin_otter import data_folder
 
 #: the case I problem of the log-likelihood and ESS figures
@@ -70,7 +71,7 @@ CASE_I = {"aircraft": "navion-sweep30", "duration": 60.0, "band": (0.1, 10.5),
 SIDPAC_FDOE_REFERENCE_S = 2.7
 TARGETS = {"loglike_evals_per_s": 10000.0, "loglike_speedup_vs_loop": 30.0,
            "twin_otter_mle_s": 0.25, "ess1000_s": 60.0, "exponent_frequencies": 1.15,
-           "exponent_walkers": 1.15}
+           "exponent_walkers": 1.15, "process_noise_cost_ratio": 2.0}
 
 
 # ----------------------------------------------------------------------------- entry
@@ -86,6 +87,7 @@ def run_benchmarks(quick: bool = False) -> dict:
     likelihood, fit_result = case_one()
     out.update(_loglike_figures(likelihood, fit_result, quick))
     out.update(_exponents(likelihood, fit_result, quick))
+    out.update(_process_noise_figures(likelihood, fit_result, quick))
     out.update(_twin_otter(quick))
     out.update(_ess_figures(quick))
     out.update(_peak_memory(quick))
@@ -258,6 +260,24 @@ def loop_loglike(likelihood: Likelihood, theta: np.ndarray, S: np.ndarray, *,
 
 
 # ----------------------------------------------------------------------------- figures
+def _process_noise_figures(likelihood: Likelihood, fit_result, quick: bool) -> dict:
+    """Cost of the process-noise log-likelihood (one gust channel, noise model fixed, no
+    gradients) against the white one, same walkers and frequencies."""
+    R = np.real(np.diagonal(fit_result.noise_covariance)).copy()
+    state = NoiseState(("beta_gust",), R, np.array([1e-5]), np.array([3.0]))
+    P = ProcessNoiseLikelihood(likelihood, state.channels)
+    S = fit_result.noise_covariance
+    batch = walkers(fit_result, 64)
+    min_time = 0.5 if quick else 3.0
+    white, _ = time_calls(lambda: likelihood.loglike(batch, S), min_time, 20)
+    gust, _ = time_calls(lambda: P.batch_per_frequency(batch, state).sum(-1), min_time, 20)
+    return {"process_noise_loglike_evals_per_s": batch.shape[0] / gust.best,
+            "process_noise_cost_ratio": gust.best / white.best,
+            "process_noise_problem": {"disturbances": list(state.channels), "walkers": 64,
+                                      "frequencies": int(likelihood.data.m),
+                                      "baseline": "white plug-in log-likelihood, same batch"}}
+
+
 def _loglike_figures(likelihood: Likelihood, fit_result, quick: bool) -> dict:
     S = fit_result.noise_covariance
     batch = walkers(fit_result, 64)

@@ -33,6 +33,7 @@ Sampling is :func:`bayeslat.inference.sampler.sample`; it returns a :class:`Post
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -226,7 +227,11 @@ class Posterior:
                 "noise_form": L.noise, "parameters": list(self.names),
                 "prior": "independent uniform",
                 "prior_lower": self.lower.tolist(), "prior_upper": self.upper.tolist(),
-                "prior_source": list(self.prior_source)}
+                "prior_source": list(self.prior_source),
+                "noise_model": json.dumps(self.fit_result.noise_model
+                                          or {"decision": "off", "mode": "off"}),
+                "likelihood_adjusted": int(self.adjustment is not None),
+                "bound_method": self.fit_result.bound_method}
 
 
 def _curvature_adjustment(fit_result: FitResult) -> np.ndarray | None:
