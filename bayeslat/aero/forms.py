@@ -1,22 +1,23 @@
-"""The approximate indicial forms of the seed (Eqs. 1-4), with dimensionless constants.
+"""The approximate indicial forms of the paper (Eqs. 1-4), with dimensionless constants.
 
 Reading chosen (docs/decisions.md): every constant is dimensionless in the travel
 variable tau = 2 u t / c_r (twice the root chords travelled by the free stream), so the
 constants do not depend on speed. The starting vortex, which moves at u/2, is then
 tau/4 root chords behind the bound vortex. Geometry enters in root chords:
 
-- ``x_fin`` = fin a.c. distance behind the wing-root bound vortex / c_r (the seed's l_v/c_r
-  in Eq. 1), ``h_fin`` = fin a.c. height above the wing plane / c_r (the seed's z_v);
+- ``x_fin`` = fin a.c. distance behind the wing-root bound vortex / c_r (the paper's l_v/c_r
+  in Eq. 1), ``h_fin`` = fin a.c. height above the wing plane / c_r (the paper's z_v);
 - ``x_tail`` = (l - ybar tan Lambda)/c_r of Eq. 3: with q = x_tail - 1 - tau/4 the pole
   q = 0 falls where the starting vortex passes the stabilator panel a.c., so x_tail is
-  that a.c.'s distance behind the bound vortex in root chords PLUS one (the seed's
+  that a.c.'s distance behind the bound vortex in root chords PLUS one (the paper's
   "- c_r"; see docs/vortex.md).
 
 Eq1  d_sigma1 = ss [1 - D e^{-E tau^2}] - F tan(L) / [(x_fin - G - tau/4)^2 + (H h_fin)^2]
 Eq2  d_sigma2 = ss [1 - I e^{-J tau^2 - K x_fin tau}]
 Eq3  d_eps    = ss alpha_delta [1 - L q/(q^2 + h^2) - M e^{-N tau}],  q = x_tail - 1 - tau/4
-     (the seed's L/q, regularised with a finite passing height h in chords; h -> 0 gives
-     the printed form, whose transform exists only as a principal value: spec 3.3)
+     (the paper's L/q, regularised with a finite passing height h in chords; h -> 0 gives
+     the printed form, whose transform exists only as a principal value, and whose time
+     response to a step diverges like ln|t - t*|)
 Eq4  dC_y     = -a_v [1 - y e^{-z tau_v}],  tau_v = 2 u t / c_v
 
 Each form evaluates in physical time t (s) and gives the time-domain constants that the
@@ -69,7 +70,7 @@ class SidewashAileronForm:
     """Eq. 2: indicial sidewash at the fin for a unit step in aileron."""
 
     ss: float          # (d sigma / d delta_a)_ss
-    I: float  # noqa: E741 - the seed's name
+    I: float  # noqa: E741 - the paper's name
     J: float
     K: float
     x_fin: float
@@ -167,7 +168,7 @@ class UnsteadyForms:
     Each slot holds a callable indicial function of time with an ``ss`` attribute (a
     fitted form above or a :class:`SampledIndicial`). ``downwash_aileron`` includes
     alpha_delta (its steady value is ``ss * alpha_delta`` for the form). The frequency-
-    domain terms follow generically (spec section 4):
+    domain terms follow generically (docs/model.md section 4):
     P1 = a_v (sigma_beta_ss - s L{d_sigma1}), P2 = a_v s L{d_sigma2}, P3 = a_t s L{d_eps}.
     """
 

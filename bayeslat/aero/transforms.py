@@ -1,7 +1,8 @@
 """Laplace transforms at s = j omega of the indicial forms: the unsteady terms P1, P2, P3.
 
-The Duhamel integrals of the seed (Eqs. 5-9) turn into products with s L{f}(s), f an
-indicial function (spec section 3.3). This module evaluates s L{f}(j omega) in closed
+The Duhamel integrals of the paper (Eqs. 5-9), e.g. sigma1(t) = int d_sigma1(t - tau)
+beta'(tau) dtau, turn into products with s L{f}(s), f an indicial function:
+sigma1(s) = s L{d_sigma1}(s) beta(s). This module evaluates s L{f}(j omega) in closed
 form for the fitted forms of :mod:`bayeslat.aero.forms` and exactly (for the piecewise-linear
 interpolant) for a :class:`~bayeslat.aero.forms.SampledIndicial`, batched over an ``omega``
 array of any shape.
@@ -263,7 +264,7 @@ def regularised_pole_kernel(omega, t_star: float, h: float) -> np.ndarray:
 def pv_pole_kernel(omega, t_star: float) -> np.ndarray:
     """Principal value PV int_0^inf e^{-s t} / (t* - t) dt, s = j omega, omega != 0.
 
-    For t* > 0 this is e^{-j x} [Ci(x) + j (Si(x) + pi/2)], x = omega t* (the seed's
+    For t* > 0 this is e^{-j x} [Ci(x) + j (Si(x) + pi/2)], x = omega t* (the paper's
     e^{-m} Ei(m), m = s t*); for t* < 0 the integrand has no pole on t >= 0 and the
     ordinary integral -e^{z} E1(z), z = j omega |t*|, is returned. Defined for omega != 0
     only: at omega = 0 the integral diverges and -inf is returned.
@@ -491,7 +492,7 @@ def fin_buildup_factor(form: FinBuildupForm, omega) -> np.ndarray:
 def unsteady_terms(
     forms: UnsteadyForms, a_v: float, a_t: float, omega, case: str = "I"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The unsteady vortex terms P1, P2, P3 of the lateral model (spec section 4).
+    """The unsteady vortex terms P1, P2, P3 of the lateral model (docs/model.md section 4).
 
     Case "I": P1 = a_v (ss_beta - s L{d_sigma1}) (computed directly, never by dividing by
     ss_beta), P2 = a_v s L{d_sigma2}, P3 = a_t s L{d_eps} (alpha_delta included).

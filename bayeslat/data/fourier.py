@@ -4,12 +4,14 @@
 The default method integrates the not-a-knot cubic-spline interpolant of the samples
 exactly (error O(dt^4): ~4e-6 relative at omega dt = 0.2), because the exact integral of
 a piecewise-linear interpolant alone leaves ~1e-3 at the top of a flight-test band
-(issue 4). ``method="linear"`` gives that piecewise-linear integral, and ``"dft"`` the
-plain rectangle sum ``dt * sum x_i e^{-j omega t_i}`` (SIDPAC's ``fint``-like reference).
+(10 rad/s on 0.02 s samples). ``method="linear"`` gives that piecewise-linear integral,
+and ``"dft"`` the plain rectangle sum ``dt * sum x_i e^{-j omega t_i}`` (SIDPAC's
+``fint``-like reference).
 
 Frequency grids: ``natural_grid`` returns multiples of 2 pi / T in a band (nearly
-independent Fourier values, honest Cramer-Rao bounds: spec section 6);
-``uniform_grid`` any spacing (a zoom grid gives correlated values).
+independent Fourier values for white noise, hence honest Cramer-Rao bounds);
+``uniform_grid`` any spacing (a zoom grid gives correlated values, and bounds that
+ignore the correlation are too small by about sqrt(2 pi / (T d_omega))).
 """
 
 from __future__ import annotations
