@@ -1,4 +1,4 @@
-"""Exact indicial responses, their steady values, the fits of seed Eqs. 1-4, calibration."""
+"""Exact indicial responses, their steady values, the fits of the paper's Eqs. 1-4, calibration."""
 
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ def name(request):
 
 
 # --------------------------------------------------------------------- steady values
-def test_steady_values_equal_the_spec_formulas(name):
+def test_steady_values_equal_the_datcom_formulas(name):
     f = raw_file(name)   # ft, deg: the formulas only use ratios and the sweep angle
     sweep = math.radians(f["sweep_qc"])
     A = f["b"] ** 2 / f["S"]
@@ -63,7 +63,7 @@ def test_steady_values_equal_the_spec_formulas(name):
     assert ss["dsigma_dbeta"] == pytest.approx(sidewash, rel=1e-12)
     assert ss["deps_dalpha"] == pytest.approx(downwash, rel=1e-12)
     assert ss["eps_aileron"] == pytest.approx(downwash * f["alpha_delta"], rel=1e-12)
-    assert -0.10 <= ss["dsigma_dbeta"] <= 0.10      # small, as the spec expects
+    assert -0.10 <= ss["dsigma_dbeta"] <= 0.10      # small: about +0.05 to -0.10 for a Navion
     assert 0.3 < ss["deps_dalpha"] < 0.6
 
 
@@ -107,10 +107,10 @@ def test_swept_sideslip_keeps_the_biot_savart_response():
 
 
 # ----------------------------------------------------------------------- calibration
-def test_calibration_reproduces_seed_table2():
+def test_calibration_reproduces_paper_table2():
     ac = load_aircraft("navion-sweep30")
     source = ac.values["CL_delta_a"].source
-    assert "calibrated to seed Table 2" in source
+    assert "calibrated to the paper's Table 2" in source
     # the stored value, used as is, gives k8 a_v (dsigma/ddelta_a)_ss = 0.1209 of Table 2
     assert aileron_sidewash_offset(ac) == pytest.approx(0.1209, abs=5e-5)
     assert calibrate_aileron_effectiveness(ac) == pytest.approx(ac.CL_delta_a, abs=1e-4)

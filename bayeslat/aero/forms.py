@@ -49,7 +49,10 @@ class SidewashBetaForm:
 
     @property
     def time_constants(self) -> dict[str, float]:
-        """a, b, d, g of the spec's P1: e^{-a t^2} and g / ((t - b)^2 + d^2) in seconds."""
+        """a, b, d, g of P1 = a_v [ss D s Gauss(s) + s g Lor(s)] (``bayeslat.aero.transforms``).
+
+        The two terms of Eq. 1 in seconds: e^{-a t^2} and g / ((t - b)^2 + d^2).
+        """
         k = 2 * self.u / self.c_r
         scale = 4 / k  # x_fin - G - tau/4 = (k/4) (b - t)
         return {
@@ -79,7 +82,7 @@ class SidewashAileronForm:
 
     @property
     def time_constants(self) -> dict[str, float]:
-        """f, h of the spec: e^{-f t^2 - h t} in seconds."""
+        """f, h of Eq. 2 in seconds: e^{-f t^2 - h t}."""
         k = 2 * self.u / self.c_r
         return {"f": self.J * k**2, "h": self.K * self.x_fin * k}
 

@@ -1,10 +1,10 @@
-"""Biot-Savart induced velocities of straight vortex segments, and the seed's vortex systems.
+"""Biot-Savart induced velocities of straight vortex segments, and the paper's vortex systems.
 
 Frame and units (docs/vortex.md). Body axes with the origin at the wing-root quarter chord:
 x forward, y right, z down (the package's stability axes at alpha0 = 0). The wing plane
 is z = 0; "height above the wing plane" h puts a point at z = -h. Circulations are given
 in units of the flight speed U (Gamma / U, metres), so induced velocities come out in
-units of U: the sidewash angle at the fin is sigma = -v_y (it adds to beta, seed Eq. 13:
+units of U: the sidewash angle at the fin is sigma = -v_y (it adds to beta, the paper's Eq. 13:
 C_y = -a_v (beta + sigma)) and the downwash angle at a stabilator panel is eps = +v_z.
 
 A segment runs from ``start`` to ``end``; a positive circulation turns about that
@@ -295,7 +295,7 @@ def sideslip_circulations(aircraft: Aircraft, beta: float) -> tuple[float, float
     panel's lift per span scales with the square of the velocity normal to its quarter-
     chord line, cos^2(Lambda +/- beta) / cos^2(Lambda): the windward (right, beta > 0)
     panel of a swept-back wing gains lift. Its rolling moment, -C_L tan(Lambda) beta / 2,
-    reproduces the seed's Clb difference between the swept and unswept airplane
+    reproduces the paper's Clb difference between the swept and unswept airplane
     (docs/vortex.md). Symmetric for Lambda = 0.
     """
     aircraft.require("CL")

@@ -2,7 +2,8 @@
 
 An :class:`Aircraft` holds the flight condition, mass data, geometry and the true (or
 a-priori) stability and control derivatives. :class:`LateralConstants` derives the
-seed's k1..k11 (spec section 4) from it; nothing is typed in twice.
+constants k1..k11 of the paper's lateral equations from it (written out in its
+docstring and in docs/model.md section 4); nothing is typed in twice.
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ _SCHEMA = {
               "h_H": False, "l_H": False},
     "vtail": {"S_v": False, "a_v": False, "z_v": False, "l_v": False, "c_v": False,
               "eta_v": False,
-              # fin side-force build-up, seed Eq. 4 (bayeslat.aero.indicial)
+              # fin side-force build-up, the paper's Eq. 4 (bayeslat.aero.indicial)
               "buildup_y": False, "buildup_z": False},
     "fuselage": {"z_w": False, "d": False},
 }
@@ -167,7 +168,7 @@ class Aircraft:
 
 @dataclass(frozen=True)
 class LateralConstants:
-    """Derived constants of the lateral equations (spec section 4), SI units.
+    """Derived constants of the lateral equations (the paper's Eqs. 15-16), SI units.
 
     k1 = qS/(mU), k2 = qSb/(2mU^2), k3 = qSb/Ix, k4 = qSb^2/(2 Ix U), k5 = qSb/Iz,
     k6 = qSb^2/(2 Iz U), k7 = g/U, k8 = S_v/S, k9 = (S_t/S)(ybar_t/b),
