@@ -1,8 +1,9 @@
-"""Equivalent aileron derivatives (seed Eqs. 17-19).
+"""Equivalent aileron derivatives (the paper's Eqs. 17-19).
 
 A model without the time lags (case II) or without the vortex system at all (case III)
-absorbs the steady aileron-vortex terms into its aileron derivatives. With the terms of
-spec section 4 the true equivalents are (Eq. 18)
+absorbs the steady aileron-vortex terms into its aileron derivatives. With the constants
+k8 = S_v/S, k9 = (S_t/S)(ybar_t/b), k10 = (S_v/S)(z_v/b), k11 = (S_v/S)(l_v/b) of the
+lateral equations (docs/model.md section 4) the true equivalents are (Eq. 18)
 
     C''yda = Cyda - k8 a_v (dsig/dda)_ss
     C''lda = Clda - k10 a_v (dsig/dda)_ss - k9 a_t (deps/dalpha)_l,ss alpha_delta

@@ -77,12 +77,12 @@ def _order(first: str) -> tuple[int, int]:
 
 def paper(t, *, amplitude_dr: float = DEFAULT_AMPLITUDE, amplitude_da: float = DEFAULT_AMPLITUDE,
           start: float = 1.0, width: float = 1.0, gap: float = 3.0, ramp: float = 0.1) -> np.ndarray:
-    """Aileron doublet, then rudder doublet: our reconstruction of the seed's Fig. 5.
+    """Aileron doublet, then rudder doublet: our reconstruction of the paper's Fig. 5.
 
-    The seed's Fig. 5 (its input time history) is lost in the OCR copy; the text says
+    The paper's Fig. 5 (its input time history) is lost in the OCR copy; the text says
     only "The control inputs used are as shown in Fig. 5". This form (the project's
-    choice, spec section 5) is a reconstruction, not the seed's input; the timing is
-    ours.
+    choice, offered beside doublet, 3211 and multisine) is a reconstruction, not the
+    paper's input; the timing is ours.
 
     Parameters
     ----------
@@ -338,7 +338,7 @@ _FORMS: dict[str, Callable[..., np.ndarray]] = {
 
 #: Input form name -> one-line description (``bayeslat list inputs``).
 INPUT_FORMS = {
-    "paper": "aileron doublet then rudder doublet (our reconstruction of the seed's lost Fig. 5)",
+    "paper": "aileron doublet then rudder doublet (our reconstruction of the paper's lost Fig. 5)",
     "doublet": "a doublet on each input, rudder first then aileron (or simultaneous=True)",
     "3211": "3-2-1-1 pulse train on the aileron, then on the rudder",
     "multisine": "orthogonal optimised multisines on both inputs at once (Morelli), 0.4-10 rad/s",

@@ -2,7 +2,7 @@
 
 This is the package's second, independent implementation of the lateral model: it
 builds its state equations from the aircraft data and integrates them in time, with the
-unsteady terms as Duhamel convolutions of the indicial functions (seed Eqs. 5-9). It
+unsteady terms as Duhamel convolutions of the indicial functions (the paper's Eqs. 5-9). It
 does not use the frequency-domain model (``bayeslat.model.lateral``), which is tested against it.
 
 Equations (SI; x = [beta, p, r, phi], u = [dr, da], w = [dCY, dCl, dCn] increments)::
@@ -11,8 +11,9 @@ Equations (SI; x = [beta, p, r, phi], u = [dr, da], w = [dCY, dCl, dCn] incremen
     Ix p' - Ixz r' = q S b Cl,   Iz r' - Ixz p' = q S b Cn,   phi' = p + tan(theta0) r
     CY = Cyb beta + (Cyp p + Cyr r) b/(2U) + Cydr dr + Cyda da + dCY   (Cl, Cn alike)
 
-Unsteady increments (spec 3.3, 4), with fin force dCY_fin and sidewash/downwash
-convolutions sigma1 = int d_sigma1(t-tau) beta'(tau) dtau, sigma2 and eps (input da)::
+Unsteady increments (the paper's Eqs. 5-9 and 15-16; docs/model.md sections 3-4), with
+fin force dCY_fin and sidewash/downwash convolutions sigma1 = int d_sigma1(t-tau)
+beta'(tau) dtau, sigma2 and eps (input da)::
 
     dCY_fin = -(S_v/S) a_v [(sigma1 - ss_beta beta) + sigma2] (+ fin build-up term)
     dCY = dCY_fin,  dCl = (z_v/b) dCY_fin - (S_t/S)(ybar_t/b) a_t eps,  dCn = -(l_v/b) dCY_fin
@@ -20,7 +21,7 @@ convolutions sigma1 = int d_sigma1(t-tau) beta'(tau) dtau, sigma2 and eps (input
 Case I uses the full indicial functions, case II their steady values (sigma1 = ss_beta
 beta, sigma2 = ss_sigma_da da, eps = ss_eps da), case III no increments.
 
-The optional fin build-up (seed Eq. 4) adds (S_v/S) int [dC_y(t-tau) + a_v] alpha_f'(tau)
+The optional fin build-up (the paper's Eq. 4) adds (S_v/S) int [dC_y(t-tau) + a_v] alpha_f'(tau)
 dtau to dCY_fin, the increment of the build-up fin force over the quasi-steady one, with
 alpha_f = beta + sigma1 + sigma2 as defined in the chosen case (case III: sigma1 = ss_beta
 beta, sigma2 = 0) and a_v the aircraft's fin lift slope.
@@ -173,7 +174,7 @@ def _finite(name: str, values: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         raise NumericalError(
             f"indicial function {name} is not finite on the simulation grid (a vortex passing a "
-            "control point with zero passing height? regularise it, spec 3.3)")
+            "control point with zero passing height? regularise it with a finite passing height h)")
     return values
 
 
@@ -257,7 +258,7 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     ay : {"side_force", "kinematic"}
         a_y output: q S CY/(m g), or (U/g)(beta' - sin(alpha0) p + cos(alpha0) r) - cos(theta0) phi.
     fin_buildup : bool
-        Add the fin side-force build-up (seed Eq. 4, ``forms.fin_buildup``).
+        Add the fin side-force build-up (the paper's Eq. 4, ``forms.fin_buildup``).
     x0 : array_like, optional
         Initial state [beta, p, r, phi] at t[0] (a jump from trim; see module doc).
     substeps : int
@@ -293,7 +294,7 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     if forms is None:
         forms = _default_forms(aircraft)
     if fin_buildup and forms.fin_buildup is None:
-        raise ModelError("fin_buildup=True but the unsteady forms have no fin_buildup (seed Eq. 4)")
+        raise ModelError("fin_buildup=True but the unsteady forms have no fin_buildup (the paper's Eq. 4)")
     fin_arm = np.array([1.0, aircraft.z_v / aircraft.b, -aircraft.l_v / aircraft.b])
     tail_arm = np.array([0.0, -(aircraft.S_t / aircraft.S) * (aircraft.ybar_t / aircraft.b) * aircraft.a_t, 0.0])
     fin_area = aircraft.S_v / aircraft.S
