@@ -1,6 +1,6 @@
 """Benchmark figures (``bayeslat bench``), each beside a baseline measured in the same run.
 
-:func:`run_benchmarks` returns one JSON-ready dict. The figures (issue 8):
+:func:`run_benchmarks` returns one JSON-ready dict. The figures:
 
 * ``loglike_evals_per_s``: log-likelihood evaluations per second (one evaluation = one
   walker's ln p at the MLE's plug-in S, as the posterior calls it) for case I, 64

@@ -3,7 +3,7 @@
 One ``bayeslat study paper --fast`` run (all studies, CI smoke size, about a minute on two
 cores) is shared by the checks below: each study's tables and figures exist, tables hold
 finite numbers, index.html references only files that exist and states the agreement for
-every seed result.
+every result of the paper.
 """
 
 import json
@@ -89,7 +89,7 @@ def test_paper_report_references_only_files_that_exist(report):
         assert (report / ref).is_file(), ref
 
 
-def test_paper_report_states_agreement_for_every_seed_result(report):
+def test_paper_report_states_agreement_for_every_paper_result(report):
     summary = json.loads((report / "summary.json").read_text())
     stated = {row["result"]: row["verdict"] for row in summary["agreement"]}
     for result in RESULTS:
@@ -97,7 +97,7 @@ def test_paper_report_states_agreement_for_every_seed_result(report):
     assert summary["run"]["wall_time_s"] > 0 and summary["run"]["fast"]
     assert all(s.get("status") != "failed" for s in summary["studies"])
     text = (report / "index.html").read_text(encoding="utf-8")
-    for needle in ("Agreement with the seed", "Wall time", "Versions", "numpy"):
+    for needle in ("Agreement with the paper", "Wall time", "Versions", "numpy"):
         assert needle in text
 
 

@@ -2,12 +2,12 @@
 
 A study's result is a plain dict (what :class:`bayeslat.paper.studies.kit.Study`
 collects): name, title, status, text paragraphs, statements on the agreement with one
-seed result each (verdict: agrees / partly agrees / differs / not compared), findings
+result of the paper each (verdict: agrees / partly agrees / differs / not compared), findings
 checked, tables (columns, rows, formats, the CSV beside), figures (PNG paths), links,
 settings, seeds and timings. :func:`write_reports` renders a list of them with the run's
 information (:func:`bayeslat.paper.runner.run_info`): ``index.html`` is self-contained,
 hand-written HTML with relative links to each study's files, every table beside the
-seed's numbers, the agreement statement per seed result, settings, seeds, versions and
+paper's numbers, the agreement statement per paper result, settings, seeds, versions and
 wall times; ``report.md`` says the same in Markdown; ``summary.json`` holds the data.
 """
 
@@ -18,7 +18,7 @@ import json
 import math
 from pathlib import Path
 
-#: the seed results every paper report states agreement for, in this order
+#: the paper's results every paper report states agreement for, in this order
 PAPER_RESULTS = ("Fig. 1", "Fig. 2", "Fig. 3", "Fig. 4", "Fig. 6", "Table 1", "Table 2",
                  "Table 3", "Fig. 7", "Closing study (tail weight)")
 
@@ -36,7 +36,7 @@ def write_reports(root: Path, results: list[dict], info: dict, *, prefix: bool) 
 
 
 def agreement_table(results: list[dict]) -> list[dict]:
-    """One row per seed result: verdict and reason, gathered from the studies' statements."""
+    """One row per paper result: verdict and reason, gathered from the studies' statements."""
     rows = []
     for paper_result in PAPER_RESULTS:
         found = [(r["name"], s) for r in results for s in r.get("statements", [])
@@ -116,7 +116,7 @@ def _html_table(table: dict, base: str) -> str:
     e = html.escape
     cols = table["columns"]
     fmts = table.get("formats", {})
-    paper_cols = {c for c in cols if str(c).lower().startswith("seed")}
+    paper_cols = {c for c in cols if str(c).lower().startswith("paper")}
     text_cols = set(table.get("text_columns", []))
     out = [f"<h3>{e(table.get('title', table['key']))}</h3>"]
     if table.get("note"):
@@ -165,8 +165,8 @@ def render_html(results: list[dict], info: dict, *, prefix: bool = True) -> str:
                                    for r in results) + "</nav>")
     rows = agreement_table(results)
     if rows:
-        parts.append("<h2 id='agreement'>Agreement with the seed, result by result</h2>"
-                     "<table><thead><tr><th class='text'>seed result</th><th class='text'>"
+        parts.append("<h2 id='agreement'>Agreement with the paper, result by result</h2>"
+                     "<table><thead><tr><th class='text'>paper result</th><th class='text'>"
                      "verdict</th><th class='text'>where and why</th><th class='text'>study"
                      "</th></tr></thead><tbody>")
         for row in rows:
@@ -212,7 +212,7 @@ def _html_study(r: dict, base: str) -> str:
     for paragraph in r.get("text", []):
         out.append(f"<p>{e(paragraph)}</p>")
     if r.get("statements"):
-        out.append("<h3>Agreement with the seed</h3><ul class='findings'>")
+        out.append("<h3>Agreement with the paper</h3><ul class='findings'>")
         for s in r["statements"]:
             out.append(f"<li><b>{e(s['result'])}</b>: <span class='verdict "
                        f"{_verdict_class(s['verdict'])}'>{e(s['verdict'])}</span> — "
@@ -271,7 +271,7 @@ def render_markdown(results: list[dict], info: dict, *, prefix: bool = True) -> 
               f"{info.get('machine', '')}; {info.get('date', '')}.", ""]
     rows = agreement_table(results)
     if rows:
-        lines += ["## Agreement with the seed", "", "| seed result | verdict | where and why | study |",
+        lines += ["## Agreement with the paper", "", "| paper result | verdict | where and why | study |",
                   "|---|---|---|---|"]
         lines += [f"| {r['result']} | {r['verdict']} | {r['text'].replace('|', '/')} | "
                   f"{r['study']} |" for r in rows]
