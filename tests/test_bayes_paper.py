@@ -1,4 +1,4 @@
-"""Issue 5 on the seed's experiment: posteriors of cases I, II, III on case I data."""
+"""Posteriors on the paper's experiment: cases I, II, III on case I data."""
 
 import numpy as np
 import pytest
@@ -29,7 +29,7 @@ def test_case_I_posterior_agrees_with_mle_and_bounds(runs):
     # Fast run: 1600 kept steps of 72 walkers are >= 25 autocorrelation times, which keeps
     # the Monte Carlo error of each posterior mean below ~0.03 CRB and of each sd below
     # ~3 %: the 0.2 CRB and [0.8, 1.25] limits still test. The run is (rightly) reported
-    # as short of the spec's 50 tau; the slow test below meets it.
+    # as shorter than 50 autocorrelation times; the slow test below meets that.
     mle, post = runs["I"]
     assert np.all(post.n_over_tau > 25), post.n_over_tau
     _check_against_mle(mle, post)

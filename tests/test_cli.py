@@ -1,4 +1,4 @@
-"""The command line: exit codes, one-line errors, no clobbering (interfaces.md)."""
+"""The command line: exit codes, one-line errors, no clobbering (docs/formats.md)."""
 
 import json
 import subprocess

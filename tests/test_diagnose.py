@@ -276,7 +276,7 @@ def test_case_I_data_from_the_case_III_model_finds_the_unsteady_terms():
         assert abs(scale[0] - 1.0) < 0.15
 
 
-def test_loop_json_follows_interfaces_and_is_strict_json():
+def test_loop_json_follows_the_documented_format_and_is_strict_json():
     data, base, name, truth, kw = effect_data("sensor_delay", 1)
     second = simulate_flight(AC, input="doublet", case="III", noise=NOISE, seed=9)
     # the second maneuver carries the same sensor delay

@@ -102,7 +102,7 @@ def test_parameters_are_named_with_their_unit(aircraft):
         np.testing.assert_array_equal(effect.null, 0.0)
 
 
-def test_unsteady_scales_at_one_are_the_seeds_case_I(aircraft):
+def test_unsteady_scales_at_one_are_the_papers_case_I(aircraft):
     omega = np.linspace(0.1, 10, 40)
     truth = LateralModel(aircraft, "I")
     for base_case in ("III", "II"):

@@ -1,4 +1,4 @@
-"""Seed Fig. 6: does the fin build-up matter next to the unsteady terms?"""
+"""The paper's Fig. 6: does the fin build-up matter next to the unsteady terms?"""
 
 from dataclasses import replace
 
@@ -17,7 +17,7 @@ def test_fig6_ratio_and_what_drives_it():
     With Eq. 4's constants from a one-term Wagner reduction (y = 0.5, z = 0.1054: a rate
     2 z u / c_v = 10.6 1/s, three times the Dutch-roll frequency) the build-up shifts
     the Dutch-roll peak: for the aileron input it changes |r/da| by ~0.37 of what the
-    unsteady terms change (the seed's finding holds), for the rudder input by ~3 times
+    unsteady terms change (the paper's finding holds), for the rudder input by ~3 times
     (it does not). A faster build-up (larger z) restores the finding for both: the ratio
     falls like 1/z.
     """

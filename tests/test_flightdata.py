@@ -23,7 +23,8 @@ TWIN_OTTER = data_folder()
 needs_twin_otter = pytest.mark.skipif(not (TWIN_OTTER / "totter_f1_017_data.mat").exists(),
                                       reason="Twin Otter data not available")
 
-# Unit conversions typed in independently of the package (README's English units).
+# Unit conversions typed in independently of the package (the English units of
+# bayeslat/datasets/twin_otter/README.md).
 M_PER_FT = 0.3048
 KG_PER_SLUG = 14.5939
 PA_PER_PSF = 47.8803

@@ -22,7 +22,7 @@ def test_navion_modes_match_nelson():
     assert dutch.real == pytest.approx(-0.487, rel=0.02)
     assert dutch.imag == pytest.approx(2.335, rel=0.02)
     # The spiral root is a near-cancellation (~ Lb Nr - Lr Nb): from the non-dimensional
-    # App. B derivatives it comes out -0.0082, 2.4 % from the "~ -0.008" and
+    # App. B derivatives it comes out -0.0082, 2.4 % from the -0.008 asserted here and
     # 7 % from Nelson's -0.0088, which he computed with Nb = 4.49 (qSb Cnb/Iz = 4.55).
     assert spiral == pytest.approx(-0.008, rel=0.03)
     # With Nelson's own rounded dimensional Nb and Yb the model gives his spiral root.
@@ -56,7 +56,7 @@ def test_kinematic_and_side_force_ay_agree():
 
 
 def test_quasi_steady_matches_hand_written_state_space():
-    # An independent 4x4 build from the seed's k1..k7 (alpha0 = theta0 = Ixz = 0).
+    # An independent 4x4 build from the paper's k1..k7 (alpha0 = theta0 = Ixz = 0).
     ac = load_aircraft("navion")
     k, d = ac.constants(), ac.derivatives
     F = np.array([[k.k1 * d["Cyb"], k.k2 * d["Cyp"], k.k2 * d["Cyr"] - 1, k.k7],

@@ -1,4 +1,4 @@
-"""The estimation experiments of the seed (issue 4): recovery, bounds, Tables 1-3.
+"""The estimation experiments of the paper: recovery, bounds, Tables 1-3.
 
 Truth comes from the time-domain simulator (Duhamel integrals), estimates from the
 frequency-domain model: two independent implementations meet here.
@@ -45,16 +45,16 @@ def test_cases_II_and_III_are_one_model_reparametrised(table1_fits):
             assert est["II"][name] + offsets[name] == pytest.approx(est["III"][name], abs=1e-7)
         else:
             assert est["II"][name] == pytest.approx(est["III"][name], abs=1e-7), name
-    # the offsets are the Eq. 18 terms; Cyda's is pinned by the seed's Table 2
+    # the offsets are the Eq. 18 terms; Cyda's is pinned by the paper's Table 2
     assert offsets["Cyda"] == pytest.approx(-0.1209, abs=5e-4)
 
 
 def test_table1_findings_on_our_reconstruction(table1_fits):
-    """Each seed finding, checked; the outcome on our reconstruction is asserted."""
+    """Each of the paper's findings, checked; the outcome on our reconstruction is asserted."""
     outcome = {f["finding"]: f["holds"] for f in paper.findings(table1_fits, SETTINGS)}
     assert outcome["case I unbiased"]
     for name in ("Clr", "Cnr", "Cnp"):
-        assert outcome[f"cases II/III bias {name} (in the seed's direction)"], name
+        assert outcome[f"cases II/III bias {name} (in the paper's direction)"], name
     # Not reproduced: the Cnda sign flip and the aileron estimates sitting at the
     # equivalents. test_aileron_sidewash_lag_drives_the_aileron_biases shows why.
     assert not outcome["case III flips the sign of Cnda"]

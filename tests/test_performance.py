@@ -94,7 +94,7 @@ def test_exactly_singular_matrix_gives_non_finite_values_not_an_error():
 
 # ----------------------------------------------------------------------------- workspace
 def _reference_workspace(model, theta, omega):
-    """A, B, C, Cd, D of the lateral equations (the seed's Eqs. 15-16, with k1..k11 of the
+    """A, B, C, Cd, D of the lateral equations (the paper's Eqs. 15-16, with k1..k11 of the
     aircraft's constants) assembled densely, entry by entry."""
     k, d = model.constants, model.parameter_set.full(theta)
     names = model.parameter_set.names

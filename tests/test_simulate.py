@@ -1,7 +1,7 @@
 """The time-domain simulator against independent references.
 
-The references here are written out from the equations of spec section 4 (and the
-simulate module's docstring) in plain code, not taken from the simulator: a dense RK4
+The references here are written out from the lateral equations (docs/model.md section 4,
+and the simulate module's docstring) in plain code, not taken from the simulator: a dense RK4
 integration, a hand-built linear system for the steady state, Nelson's Navion modes,
 and, for the Duhamel scheme, the exact augmented state space that exponential indicial
 functions make (one extra state per exponential).
@@ -36,7 +36,7 @@ def rel_err(z, ref):
 
 # ---------------------------------------------------------------- independent equations
 class Equations:
-    """x' and CY of the lateral equations, written out from spec section 4.
+    """x' and CY of the lateral equations, written out from docs/model.md section 4.
 
     ``dC`` are coefficient increments [dCY, dCl, dCn] (the unsteady terms).
     """
@@ -260,8 +260,8 @@ def test_duhamel_scheme_converges_at_second_order():
     assert np.all((ratios > 3.6) & (ratios < 4.4)), (errors, ratios)
 
 
-def seed_forms(ac=SWEEP):
-    """Eq. 1-4 forms with plausible constants (not fitted: a numerical test case only)."""
+def paper_forms(ac=SWEEP):
+    """The paper's Eq. 1-4 forms with plausible constants (not fitted: a numerical test case only)."""
     c_r, u = ac.c_root, ac.U
     return F.UnsteadyForms(
         sidewash_beta=F.SidewashBetaForm(ss=-0.05, D=1.2, E=0.05, F=0.02, G=0.3, H=1.0, sweep=np.deg2rad(30.0),
@@ -273,11 +273,11 @@ def seed_forms(ac=SWEEP):
     )
 
 
-def test_seed_forms_converge_and_extrapolation_is_accurate():
+def test_paper_forms_converge_and_extrapolation_is_accurate():
     # Lorentzian (1/t^2 memory) and regularised vortex-passage terms of Eqs. 1 and 3.
     t = 0.02 * np.arange(401)
     u = make_input("paper", t, gap=1.0)
-    forms = seed_forms()
+    forms = paper_forms()
     ref = simulate(SWEEP, t, u, case="I", forms=forms, fin_buildup=True, substeps=16)
     plain = [np.max(rel_err(simulate(SWEEP, t, u, case="I", forms=forms, fin_buildup=True,
                                      substeps=s, extrapolate=False), ref)) for s in (2, 4)]
@@ -287,7 +287,7 @@ def test_seed_forms_converge_and_extrapolation_is_accurate():
 
 
 def test_case_two_is_case_three_with_equivalent_aileron_derivatives():
-    # spec Eq. 18: C''yda = Cyda - k8 a_v ss2, C''lda = Clda - k10 a_v ss2 - k9 a_t ss3, C''nda = Cnda + k11 a_v ss2
+    # the paper's Eq. 18: C''yda = Cyda - k8 a_v ss2, C''lda = Clda - k10 a_v ss2 - k9 a_t ss3, C''nda = Cnda + k11 a_v ss2
     forms = exponential_forms()
     k = SWEEP.constants()
     ss2, ss3 = forms.sidewash_aileron.ss, forms.downwash_aileron.ss

@@ -47,7 +47,7 @@ def single_input(form, t, which):
 @pytest.mark.parametrize("form", ["paper", "3211", "multisine"])
 @pytest.mark.parametrize("which", [0, 1], ids=["rudder", "aileron"])
 @pytest.mark.parametrize("ay", ["side_force", "kinematic"])
-@pytest.mark.parametrize("condition", ["seed", "general"])
+@pytest.mark.parametrize("condition", ["paper", "general"])
 def test_quasi_steady_time_domain_matches_frequency_domain(form, which, ay, condition):
     ac = load_aircraft("navion-sweep30")
     if condition == "general":  # trim alpha0, theta0 and inertia coupling

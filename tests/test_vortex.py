@@ -1,4 +1,4 @@
-"""Biot-Savart against closed forms and quadrature; the seed's vortex systems (Fig. 1)."""
+"""Biot-Savart against closed forms and quadrature; the paper's vortex systems (Fig. 1)."""
 
 from __future__ import annotations
 
@@ -173,7 +173,7 @@ def test_aileron_signs(aircraft):
     v = aileron_system(aircraft, np.inf, 0.1).induced_velocity(geo.control_points)
     # downwash on the LEFT tail panel, upwash on the right, equal and opposite
     assert v[0, 2] > 0 and v[1, 2] == pytest.approx(-v[0, 2], rel=1e-12)
-    # sidewash sigma = -v_y at the fin is positive (C''yda < 0 in seed Table 2)
+    # sidewash sigma = -v_y at the fin is positive (C''yda < 0 in the paper's Table 2)
     assert -v[2, 1] > 0
 
 

@@ -1,10 +1,10 @@
-"""The seed paper's estimation experiments: Tables 1-3 and Fig. 7, as functions.
+"""The paper's estimation experiments: Tables 1-3 and Fig. 7, as functions.
 
 Simulated "truth" is always case I (all unsteady terms, time-domain Duhamel simulation).
 The estimation models are case I (all unsteady terms), case II (the time lags omitted:
 the vortex system acts at its steady value) and case III (the steady vortex system omitted
 too). The studies of :mod:`bayeslat.paper.studies` call these functions and show the
-tables beside the seed's numbers (:mod:`bayeslat.paper.published`).
+tables beside the paper's numbers (:mod:`bayeslat.paper.published`).
 
 Record length. The unsteady memory (the Lorentzian tail of Eq. 1 decays like 1/t^2) is
 not a finite state, so the boundary term of a record that ends away from trim cannot
@@ -70,7 +70,7 @@ class CaseFit:
 
 def simulate_truth(settings: StudySettings, *, noise: float = 0.0, seed: int = 0,
                    input: str | None = None, clean: FlightData | None = None) -> FlightData:
-    """Case I data (the seed: "the simulated data always contained the unsteady effects")."""
+    """Case I data (the paper: "the simulated data always contained the unsteady effects")."""
     if clean is None:
         clean = simulate_flight(settings.aircraft, input=input or settings.input, case="I",
                                 noise=0.0, duration=settings.duration, dt=settings.dt)
@@ -95,7 +95,7 @@ class EstimateTask:
     """One task of an estimation study: simulate a maneuver (its own noise seed),
     estimate one model case.
 
-    The maneuver is ``truth_case`` (the seed's studies: case I) flown with ``input``;
+    The maneuver is ``truth_case`` (the paper's studies: case I) flown with ``input``;
     the estimate is the frequency-domain MLE of model ``case`` on ``band`` (rad/s) with
     the equation-error start (:func:`estimate_case`).
     """
@@ -248,7 +248,7 @@ def bias_decomposition(settings: StudySettings = StudySettings(), case: str = "I
 
 def findings(fits: list[CaseFit], settings: StudySettings = StudySettings(),
              noise: float = 0.0) -> list[dict]:
-    """The seed's Table 1 findings, each checked on our reconstruction.
+    """The paper's Table 1 findings, each checked on our reconstruction.
 
     Returns one dict per finding: ``finding``, ``holds`` (bool), ``detail`` (numbers).
     """
@@ -268,11 +268,11 @@ def findings(fits: list[CaseFit], settings: StudySettings = StudySettings(),
         biased = all(abs(shift[c]) > 0.05 * abs(tv[name]) for c in shift)
         same = all(np.sign(shift[c]) == np.sign(paper_shift[c]) for c in shift)
         out.append({
-            "finding": f"cases II/III bias {name} (in the seed's direction)",
+            "finding": f"cases II/III bias {name} (in the paper's direction)",
             "holds": bool(biased and same),
             "detail": (f"{name} true {tv[name]:+.4f}; ours II {by_case['II'].result.value(name):+.4f}, "
                        f"III {by_case['III'].result.value(name):+.4f} (shift "
-                       f"{100 * shift['III'] / abs(tv[name]):+.0f} % of |true|); seed II "
+                       f"{100 * shift['III'] / abs(tv[name]):+.0f} % of |true|); paper II "
                        f"{paper_est['II'][name][0]:+.4f}, III {paper_est['III'][name][0]:+.4f} "
                        f"({100 * paper_shift['III'] / abs(tv[name]):+.0f} %)")})
     c3 = by_case["III"].result.value("Cnda")
@@ -293,7 +293,7 @@ def findings(fits: list[CaseFit], settings: StudySettings = StudySettings(),
 
 @dataclass(frozen=True)
 class FrequencyResponses:
-    """Yaw-rate frequency responses of seed Fig. 6 (r per rudder and per aileron)."""
+    """Yaw-rate frequency responses of the paper's Fig. 6 (r per rudder and per aileron)."""
 
     omega: np.ndarray
     responses: dict  # label -> (nw, 2) complex r/[dr, da]
@@ -310,7 +310,7 @@ def fig6_responses(settings: StudySettings = StudySettings(), omega=None,
                    forms=None) -> FrequencyResponses:
     """|r/input| with fin build-up included, omitted, and the unsteady terms omitted.
 
-    The seed's finding is that the first two coincide; ``change(FIG6_LABELS[0],
+    The paper's finding is that the first two coincide; ``change(FIG6_LABELS[0],
     FIG6_LABELS[1]) / change(FIG6_LABELS[1], FIG6_LABELS[2])`` measures it.
     """
     omega = np.logspace(-1, 1, 400) if omega is None else np.asarray(omega, float)
@@ -326,7 +326,7 @@ def fig6_responses(settings: StudySettings = StudySettings(), omega=None,
 
 def fig7_responses(data: FlightData, fits: list[CaseFit], settings: StudySettings = StudySettings(),
                    cases=("II", "III")) -> dict[str, np.ndarray]:
-    """Time histories for seed Fig. 7: measured outputs and each case's estimated model.
+    """Time histories for the paper's Fig. 7: measured outputs and each case's estimated model.
 
     Each case's estimates are simulated in the time domain on the measured inputs with
     that case's own model structure. Returns {"t", "measured", case: outputs}.

@@ -1,4 +1,4 @@
-"""The seed paper's published numbers (Singh & Raisinghani), for side-by-side tables.
+"""The paper's published numbers (Singh & Raisinghani), for side-by-side tables.
 
 Read from the OCR copy, with the signs reconstructed: the true values
 with the signs of the physics and of the text (case III flips the sign of Cnda) and of

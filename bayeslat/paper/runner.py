@@ -38,12 +38,12 @@ from bayeslat.paper.report import write_reports
 #: name -> one-line description (``bayeslat list studies``)
 STUDIES: dict[str, str] = {
     "paper": "every study below, and the report folder (index.html, report.md)",
-    "vortex": "seed Figs. 1-4: vortex systems, exact vs fitted indicial responses, fit quality",
-    "responses": "seed Fig. 6: yaw-rate frequency response, fin build-up vs unsteady terms",
-    "table1": "seed Table 1: cases I, II, III at 0, 5, 10 % noise; findings; bias drivers",
-    "table2": "seed Table 2: equivalent aileron derivatives, true vs case II/III estimates",
-    "table3": "seed Table 3: % change of the estimates between two input forms (5 % noise)",
-    "fig7": "seed Fig. 7: measured vs case II/III estimated responses",
+    "vortex": "paper Figs. 1-4: vortex systems, exact vs fitted indicial responses, fit quality",
+    "responses": "paper Fig. 6: yaw-rate frequency response, fin build-up vs unsteady terms",
+    "table1": "paper Table 1: cases I, II, III at 0, 5, 10 % noise; findings; bias drivers",
+    "table2": "paper Table 2: equivalent aileron derivatives, true vs case II/III estimates",
+    "table3": "paper Table 3: % change of the estimates between two input forms (5 % noise)",
+    "fig7": "paper Fig. 7: measured vs case II/III estimated responses",
     "posteriors": "MLE vs posterior cross-check; posterior shifts of cases I/II/III; LOO",
     "input_forms": "posteriors from two input forms overlaid per case, with overlaps",
     "tail_weight": "fin sidewash vs tail downwash on the aileron terms, study and larger tail",

@@ -18,7 +18,7 @@ def twin_otter_loop(data_dir, *, band: tuple[float, float] | None = None,
     """The loop on the NASA Twin Otter: estimate on f1_017, validate on f1_014.
 
     ``data_dir`` holds SIDPAC's ``totter_f1_017_data.mat`` and ``totter_f1_014_data.mat``.
-    Base model: the seed's simple model, i.e. case III with no Ixz inertia coupling,
+    Base model: the paper's simple model, i.e. case III with no Ixz inertia coupling,
     alpha0 = theta0 = 0, the kinematic a_y and no biases; Cyp and Cyda held fixed (as in
     SIDPAC's model). Defaults: 0.1-1.5 Hz on the natural grid 2 pi k/T (independent
     Fourier values: honest statistics) with end-point detrending, so no bias or drift

@@ -1,7 +1,7 @@
 """The estimation problems whose results the behaviour-equality test stores.
 
 Each entry: a likelihood (model + frequency data + noise form) and a function that fits it
-from the package's own start. The Twin Otter problem is the README's (f1_017, model III,
+from the package's own start. The Twin Otter problem is the top-level README.md's (f1_017, model III,
 SIDPAC weighting, 0.1-1.5 Hz in 0.02 Hz steps); the Table 1 problems are cases I, II and
 III on the paper's 5 %-noise maneuver (seed 1) with a 60 s record, shorter than the
 paper's 120 s to keep the test fast.

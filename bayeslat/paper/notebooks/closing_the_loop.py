@@ -67,8 +67,8 @@ for line in doc.get("history", []):
 show(residual_spectra_figure(loop))
 
 # %% [markdown]
-# ## The seed's own missing effect
-# Data with the unsteady vortex aerodynamics, the quasi-steady model (the seed's case III)
+# ## The paper's own missing effect
+# Data with the unsteady vortex aerodynamics, the quasi-steady model (the paper's case III)
 # as the base: the loop should find the aileron vortex terms.
 
 # %%

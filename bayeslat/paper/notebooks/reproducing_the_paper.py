@@ -11,11 +11,11 @@
 # %% [markdown]
 # # Reproducing Singh & Raisinghani: unsteady lateral aerodynamics from flight data
 #
-# The seed paper simulates an airplane "similar to Navion" with a 30 deg swept wing whose
+# The paper simulates an airplane "similar to Navion" with a 30 deg swept wing whose
 # trailing vortices reach the tail with a lag, then estimates its derivatives with three
 # models: case I (all unsteady terms), case II (time lags omitted) and case III
 # (quasi-steady). This notebook runs the same experiments with `bayeslat.paper.experiments` and puts
-# every number beside the seed's (`bayeslat.paper.published`). The full report with every
+# every number beside the paper's (`bayeslat.paper.published`). The full report with every
 # study is `bayeslat study paper`.
 #
 # Set `BAYESLAT_FAST=1` for a quick run on 30 s records (the numbers are then a smoke
@@ -46,7 +46,7 @@ settings
 
 # %% [markdown]
 # ## The unsteady terms: Figs. 2-4 and 6
-# The exact (Biot-Savart) indicial responses and the fitted forms of the seed's Eqs. 1-3,
+# The exact (Biot-Savart) indicial responses and the fitted forms of the paper's Eqs. 1-3,
 # then the yaw-rate frequency response with and without the fin build-up (Fig. 6).
 
 # %%
@@ -67,16 +67,17 @@ show(plot_yaw_rate_responses(responses))
 fits = paper.table1(settings, noises=(0.0,))
 truth = paper.truth(settings)
 est = {f.case: f.estimates() for f in fits}
-print(f"{'':6s} {'true':>8s} {'I':>8s} | {'II':>8s} {'seed II':>8s} | {'III':>8s} {'seed III':>8s}")
+print(f"{'':6s} {'true':>8s} {'I':>8s} | {'II':>8s} {'paper II':>9s} | {'III':>8s} "
+      f"{'paper III':>9s}")
 for name, true in truth.items():
     if name not in est["I"]:
         continue
     print(f"{name:6s} {true:+8.4f} {est['I'][name]:+8.4f} | {est['II'][name]:+8.4f} "
-          f"{published.TABLE1_CASE2[name][0]:+8.4f} | {est['III'][name]:+8.4f} "
-          f"{published.TABLE1_CASE3[name][0]:+8.4f}")
+          f"{published.TABLE1_CASE2[name][0]:+9.4f} | {est['III'][name]:+8.4f} "
+          f"{published.TABLE1_CASE3[name][0]:+9.4f}")
 
 # %% [markdown]
-# The seed's findings, checked on our reconstruction:
+# The paper's findings, checked on our reconstruction:
 
 # %%
 for f in paper.findings(fits, settings):
@@ -89,12 +90,12 @@ for f in paper.findings(fits, settings):
 table2 = paper.table2(fits, settings)
 for name in AILERON_DERIVATIVES:
     row, paper_row = table2[name], published.TABLE2[name]
-    print(f"C''{name[1:]}: true {row['true_equivalent']:+.4f} (seed {paper_row['true']:+.4f}), "
-          f"case II {row['II']:+.4f} (seed {paper_row['II']:+.4f}), "
-          f"case III {row['III']:+.4f} (seed {paper_row['III']:+.4f})")
+    print(f"C''{name[1:]}: true {row['true_equivalent']:+.4f} (paper {paper_row['true']:+.4f}), "
+          f"case II {row['II']:+.4f} (paper {paper_row['II']:+.4f}), "
+          f"case III {row['III']:+.4f} (paper {paper_row['III']:+.4f})")
 
 # %% [markdown]
-# ## Why our case II/III biases differ from the seed's
+# ## Why our case II/III biases differ from the paper's
 # One time lag at a time in the data: the aileron-sidewash lag of Eq. 2 produces most of
 # the Cyb, Cyp, Cnp and aileron biases.
 

@@ -1,4 +1,4 @@
-"""The studies that reproduce the seed paper, one module each.
+"""The studies that reproduce the paper, one module each.
 
 Every module has ``run(out_dir, fast=False) -> dict``: it writes its tables (CSV), figures
 (PNG), ``result.json`` and ``report.md`` into ``out_dir`` and returns what it wrote

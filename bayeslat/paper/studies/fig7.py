@@ -1,7 +1,7 @@
-"""Seed Fig. 7: measured (simulated case I, 5 % noise) vs the responses of the case II and
+"""The paper's Fig. 7: measured (simulated case I, 5 % noise) vs the responses of the case II and
 III estimates, simulated in the time domain on the measured inputs.
 
-The seed's finding: cases II and III still match the measured responses well although
+The paper's finding: cases II and III still match the measured responses well although
 several of their parameters are far from the truth. Measured here as the residual RMS
 of each output against the noise (the residual of a perfect model).
 """
@@ -23,7 +23,7 @@ GOOD = 2.0                # "matches well": residual RMS within 2x the noise's
 
 def run(out_dir, fast: bool = False) -> dict:
     """Fig. 7 and the residual table."""
-    st = kit.Study("fig7", "Measured vs estimated responses (seed Fig. 7)", out_dir, fast)
+    st = kit.Study("fig7", "Measured vs estimated responses (the paper's Fig. 7)", out_dir, fast)
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, noise="5 %", duration_s=s.duration, input=s.input,
                shown=f"first {SHOWN_S:g} s", criterion=f"residual RMS <= {GOOD} x the noise's")
@@ -37,7 +37,7 @@ def run(out_dir, fast: bool = False) -> dict:
     plot = {"t": hist["t"][shown], "measured": hist["measured"][shown],
             "II": hist["II"][shown], "III": hist["III"][shown]}
     st.figure("fig7", plot_time_responses(plot),
-              f"Seed Fig. 7: measured (case I simulation, 5 % noise) and the responses of "
+              f"The paper's Fig. 7: measured (case I simulation, 5 % noise) and the responses of "
               f"the case II and III estimates on the same inputs, first {SHOWN_S:g} s.")
     clean = kit.clean(s).outputs
     # the noise itself (measured - noise-free truth): the residual of a perfect model
@@ -53,7 +53,7 @@ def run(out_dir, fast: bool = False) -> dict:
              rows, formats={"noise %": ".2f", "case II %": ".2f", "case III %": ".2f",
                             "II / noise": ".2f", "III / noise": ".2f"},
              note="noise: measured minus the noise-free truth, the residual of a perfect "
-                  "model (5 % of each output's RMS). The seed prints no numbers for Fig. 7.",
+                  "model (5 % of each output's RMS). The paper prints no numbers for Fig. 7.",
              text_columns=("output",))
     ratio = np.maximum(rms["II"], rms["III"]) / rms["I"]
     good = ratio <= GOOD
@@ -70,7 +70,7 @@ def run(out_dir, fast: bool = False) -> dict:
         f"output RMS against the noise's "
         f"{min(r[1] for r in rows):.1f}-{max(r[1] for r in rows):.1f} %; worst {worst}, "
         f"{ratio.max():.2f} x the noise. "
-        + ("So, as in the seed, the responses match well although Table 1 shows several "
+        + ("So, as in the paper, the responses match well although Table 1 shows several "
            "parameters far from the truth: the biased parameters absorb the unsteady terms."
            if good.all() else
            f"The match is good in {', '.join(o for o, g in zip(OUTPUT_NAMES, good) if g)}; "
@@ -78,7 +78,7 @@ def run(out_dir, fast: bool = False) -> dict:
            + (f": the case II/III Cyda (case III {est3['Cyda']:+.3f}, true "
               f"{truth['Cyda']:+.3f}) feeds the aileron straight into a_y, which shows as "
               "spikes at the aileron's corners; the lagged aileron sidewash it stands in for "
-              "builds up instead. The seed's Cyda estimates are much smaller "
+              "builds up instead. The paper's Cyda estimates are much smaller "
               f"({published.TABLE1_CASE2['Cyda'][0]:+.4f}, "
               f"{published.TABLE1_CASE3['Cyda'][0]:+.4f}, Table 1)."
               if not good[OUTPUT_NAMES.index("ay")] else ".")))

@@ -1,8 +1,8 @@
 """Input-form sensitivity seen in the posteriors: cases I, II, III estimated on the same
 airplane from two input forms (5 % noise), their posteriors overlaid per case with the
-Bhattacharyya overlap, and the MLE % change (seed Table 3's measure) beside.
+Bhattacharyya overlap, and the MLE % change (the measure of the paper's Table 3) beside.
 
-The Bayesian counterpart of the seed's Table 3: case I's posteriors from different inputs
+The Bayesian counterpart of the paper's Table 3: case I's posteriors from different inputs
 should overlap (the model is right), cases II/III should move.
 """
 
@@ -42,12 +42,12 @@ def run(out_dir, fast: bool = False) -> dict:
     rows = [[n] + [ov[c][n] for c in paper.CASES] + [mle_change[c][n] for c in paper.CASES]
             + [published.TABLE3[c][n] for c in paper.CASES] for n in NAMES]
     st.table("overlap", f"Posterior overlap between inputs '{a}' and '{b}', with the MLE % "
-             "change and the seed's Table 3",
+             "change and the paper's Table 3",
              ["parameter", "overlap I", "overlap II", "overlap III", "MLE change I %",
-              "MLE change II %", "MLE change III %", "seed I %", "seed II %", "seed III %"],
+              "MLE change II %", "MLE change III %", "paper I %", "paper II %", "paper III %"],
              rows, formats={**{f"overlap {c}": ".3f" for c in paper.CASES},
                             **{f"MLE change {c} %": ".2f" for c in paper.CASES},
-                            **{f"seed {c} %": ".2f" for c in paper.CASES}},
+                            **{f"paper {c} %": ".2f" for c in paper.CASES}},
              note="MLE change: one noise seed per form (the posteriors' data); the Table 3 "
                   "study averages three.", text_columns=("parameter",))
     st.figure("overlay", input_form_overlay({c: {form: runs[form][c][1] for form in FORMS}
@@ -63,7 +63,7 @@ def run(out_dir, fast: bool = False) -> dict:
                    ov["I"][n] > max(ov["II"][n], ov["III"][n]),
                    ", ".join(f"{c} {ov[c][n]:.2f}" for c in paper.CASES))
     moved = [n for n in NAMES if max(ov["II"][n], ov["III"][n]) < 0.1]
-    st.text(f"Mean overlap over the seed's nine derivatives: case I {mean_ov['I']:.2f}, "
+    st.text(f"Mean overlap over the paper's nine derivatives: case I {mean_ov['I']:.2f}, "
             f"case II {mean_ov['II']:.2f}, case III {mean_ov['III']:.2f}. Cases II/III "
             f"posteriors move apart (overlap < 0.1) for {', '.join(moved) or 'none'}: the "
             "quasi-steady models absorb the unsteady terms differently for each input.")

@@ -2,7 +2,7 @@
 
 The studies use only bayeslat's public functions; this module gathers their outputs
 (tables as data and CSV, figures as PNG, findings, statements on the agreement with the
-seed, timings, seeds) and shares expensive inputs between studies (simulated maneuvers,
+paper, timings, seeds) and shares expensive inputs between studies (simulated maneuvers,
 fits, the lag-by-lag bias decomposition, posteriors).
 
 Cache: in memory, one per process (see :func:`cached`); the paper run's plan puts the
@@ -82,7 +82,7 @@ class Study:
         return bool(holds)
 
     def statement(self, result: str, verdict: str, text: str) -> None:
-        """Whether the reproduction of one seed result agrees, and where/why it differs."""
+        """Whether the reproduction of one paper result agrees, and where/why it differs."""
         if verdict not in VERDICTS:
             raise ValueError(f"verdict {verdict!r}; expected one of {VERDICTS}")
         if self.fast:

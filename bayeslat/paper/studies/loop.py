@@ -5,8 +5,8 @@ Two undeclared effects, each on an estimation maneuver (input 'paper') validated
 second one (input '3211'), 5 % noise:
 
 A. a 60 ms lag of the roll-rate sensor, on quasi-steady (case III) data, base model III;
-B. the seed's own: the unsteady vortex aerodynamics in the data (case I simulation) and
-   the quasi-steady model III as the base, i.e. what the seed's case III misses.
+B. the paper's own: the unsteady vortex aerodynamics in the data (case I simulation) and
+   the quasi-steady model III as the base, i.e. what the paper's case III misses.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 likelihood as the MLE: the MLE/CRB cross-check, the absorption of the unsteady terms seen
 as posterior shifts, corner plots, and the LOO comparison of the three models.
 
-The seed has no posteriors: these results extend its Tables 1 and 2 (the shifts are the
+The paper has no posteriors: these results extend its Tables 1 and 2 (the shifts are the
 Bayesian view of Table 1's biases; the equivalent values are Table 2's).
 """
 
@@ -17,7 +17,7 @@ from bayeslat.inference.compare import compare_models, crosscheck, posterior_shi
 from bayeslat.model.equivalent import aileron_offsets
 from bayeslat.plots.posterior import corner_plot, posterior_shift_figure, trace_figure
 
-NAMED = ("Clr", "Cnr", "Cnp", "Cnda", "Cyda")       # the derivatives the seed names
+NAMED = ("Clr", "Cnr", "Cnp", "Cnda", "Cyda")       # the derivatives the paper names
 LOO_DRAWS = 400                                      # draws per walker kept for LOO
 
 

@@ -1,8 +1,8 @@
-"""Seed Fig. 6: yaw-rate frequency response with fin build-up included, omitted, and
+"""The paper's Fig. 6: yaw-rate frequency response with fin build-up included, omitted, and
 with the unsteady terms omitted; the measured build-up ratio and what drives it.
 
 Ratio = max over omega of | |r/u| build-up included - |r/u| omitted | divided by the same
-for build-up omitted vs unsteady omitted, per input u. The seed's finding: the first two
+for build-up omitted vs unsteady omitted, per input u. The paper's finding: the first two
 curves coincide "within the scale of the figure" while the third departs visibly.
 """
 
@@ -24,7 +24,7 @@ NEGLIGIBLE = 0.1                        # "identical within the scale of the fig
 
 def run(out_dir, fast: bool = False) -> dict:
     """Fig. 6 and the build-up rate sweep (fast and full runs are the same size)."""
-    st = kit.Study("responses", "Yaw-rate frequency responses (seed Fig. 6)", out_dir, fast)
+    st = kit.Study("responses", "Yaw-rate frequency responses (the paper's Fig. 6)", out_dir, fast)
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, omega="0.1-10 rad/s, 400 points (log)",
                buildup="Eq. 4, y = 0.5, z from the aircraft file (0.1054)",
@@ -38,7 +38,7 @@ def run(out_dir, fast: bool = False) -> dict:
             r = paper.fig6_responses(s, forms=faster)
             sweep[z] = (r.change(B, L), r.change(L, Q))
     st.figure("fig6", plot_yaw_rate_responses(resp),
-              "Seed Fig. 6: |r/rudder| and |r/aileron| of navion-sweep30 with the fin "
+              "The paper's Fig. 6: |r/rudder| and |r/aileron| of navion-sweep30 with the fin "
               "build-up (Eq. 4) included, omitted, and with every unsteady term omitted "
               "(case III).")
     buildup, unsteady = resp.change(B, L), resp.change(L, Q)
@@ -60,7 +60,7 @@ def run(out_dir, fast: bool = False) -> dict:
              ["z", "2 z u / c_v (1/s)", "ratio rudder", "ratio aileron"], rows,
              formats={"ratio rudder": ".3f", "ratio aileron": ".3f", "2 z u / c_v (1/s)": ".1f"},
              note="z = 0.1054 keeps the lag integral of R. T. Jones's two-term Wagner "
-                  "function (2-D); a low-aspect-ratio fin builds up faster. The seed gives "
+                  "function (2-D); a low-aspect-ratio fin builds up faster. The paper gives "
                   "no y, z.")
     visible = bool(np.all(100 * unsteady / peak > 5))
     st.finding("Fig. 6", "unsteady terms change |r/input| visibly (> 5 % of the peak)",
@@ -77,14 +77,14 @@ def run(out_dir, fast: bool = False) -> dict:
         "Fig. 6", verdict,
         f"Unsteady terms: visible in ours too (max change {100 * unsteady[0] / peak[0]:.0f} % "
         f"of the |r/rudder| peak, {100 * unsteady[1] / peak[1]:.0f} % of |r/aileron|). "
-        f"Fin build-up: the seed finds it negligible; ours changes |r/aileron| by "
+        f"Fin build-up: the paper finds it negligible; ours changes |r/aileron| by "
         f"{ratio[1]:.2f} and |r/rudder| by {ratio[0]:.2f} of what the unsteady terms change "
         "(the rudder drives the fin angle directly, so the build-up's lag shifts the "
         "Dutch-roll peak). Driver: the reconstructed Eq. 4 rate (Wagner-based z = 0.1054, "
         f"2zu/c_v = {2 * RATES[0] * _U(s) / _c_v(s):.1f} 1/s, about three times the Dutch-roll "
         "frequency); the ratio falls like 1/z"
         + (f" and is below {NEGLIGIBLE} for both inputs at z = {fast_z:g}" if fast_z else "")
-        + ", so a faster (3-D, low aspect ratio) build-up restores the seed's finding.")
+        + ", so a faster (3-D, low aspect ratio) build-up restores the paper's finding.")
     return st.finish()
 
 

@@ -1,8 +1,8 @@
-"""Seed Table 1: cases I, II, III estimated on the same case I maneuver at 0, 5, 10 % noise.
+"""The paper's Table 1: cases I, II, III estimated on the same case I maneuver at 0, 5, 10 % noise.
 
 Truth: case I (all unsteady terms) simulated in the time domain with the Duhamel
 integrals; estimates: frequency-domain output-error MLE of cases I, II, III
-(bayeslat.paper.experiments). Beside the seed's numbers; the seed's findings checked one
+(bayeslat.paper.experiments). Beside the paper's numbers; the paper's findings checked one
 by one (paper.findings); and the lag-by-lag bias decomposition (paper.bias_decomposition)
 that says which unsteady term drives each case II/III bias on our reconstruction.
 """
@@ -24,8 +24,8 @@ LAG_WHAT = {"Eq. 1 only": "the sideslip sidewash lag (Eq. 1)",
 
 
 def run(out_dir, fast: bool = False) -> dict:
-    """Table 1 beside the seed, its findings, and the bias decomposition."""
-    st = kit.Study("table1", "Estimates of cases I, II, III (seed Table 1)", out_dir, fast)
+    """Table 1 beside the paper, its findings, and the bias decomposition."""
+    st = kit.Study("table1", "Estimates of cases I, II, III (the paper's Table 1)", out_dir, fast)
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, band_rad_s=s.band, duration_s=s.duration, dt_s=s.dt,
                input=s.input, noise_form=s.noise_form, noises="0, 5, 10 % of each "
@@ -47,16 +47,17 @@ def run(out_dir, fast: bool = False) -> dict:
                      r2.bound(n), paper3[n][0], paper3[n][1], by["III", 0.0].result.value(n),
                      r3.value(n), r3.bound(n)])
     st.table("table1", "Table 1 (Lambda = 30 deg): true values and estimates, ours beside the "
-             "seed's (CRB = Cramer-Rao bound)",
-             ["parameter", "true", "seed true", "ours I 0%", "seed II", "seed II CRB",
-              "ours II 0%", "ours II 5%", "ours II 5% CRB", "seed III", "seed III CRB",
+             "paper's (CRB = Cramer-Rao bound)",
+             ["parameter", "true", "paper true", "ours I 0%", "paper II", "paper II CRB",
+              "ours II 0%", "ours II 5%", "ours II 5% CRB", "paper III", "paper III CRB",
               "ours III 0%", "ours III 5%", "ours III 5% CRB"], rows,
-             formats={c: ".4f" for c in ("true", "seed true", "ours I 0%", "seed II",
-                                         "ours II 0%", "ours II 5%", "seed III",
+             formats={c: ".4f" for c in ("true", "paper true", "ours I 0%", "paper II",
+                                         "ours II 0%", "ours II 5%", "paper III",
                                          "ours III 0%", "ours III 5%")},
-             note="Seed case I: every true value with zero bounds (0 % noise); the seed does "
-                  "not state the noise level of its case II/III columns. Seed signs as "
-                  "reconstructed in bayeslat.paper.published.", text_columns=("parameter",))
+             note="The paper's case I: every true value with zero bounds (0 % noise); the "
+                  "paper does not state the noise level of its case II/III columns. The "
+                  "paper's signs as reconstructed in bayeslat.paper.published.",
+             text_columns=("parameter",))
 
     rows, within = [], []
     for n in NAMES:
@@ -71,7 +72,7 @@ def run(out_dir, fast: bool = False) -> dict:
              ["parameter", "true", "I 5%", "CRB 5%", "error/CRB 5%", "I 10%", "CRB 10%",
               "error/CRB 10%"], rows,
              formats={"error/CRB 5%": ".2f", "error/CRB 10%": ".2f"},
-             note="The seed gives no case I numbers at 5 and 10 % ('the parameters were "
+             note="The paper gives no case I numbers at 5 and 10 % ('the parameters were "
                   "well-estimated and Cramer-Rao bounds were low').",
              text_columns=("parameter",))
 
@@ -121,7 +122,7 @@ def _pct(value, true):
 
 def _verdict(holds: dict, noisy_ok: bool) -> str:
     checks = [holds["case I unbiased"] and noisy_ok,
-              *(holds[f"cases II/III bias {n} (in the seed's direction)"]
+              *(holds[f"cases II/III bias {n} (in the paper's direction)"]
                 for n in ("Clr", "Cnr", "Cnp")),
               holds["case III flips the sign of Cnda"]]
     return kit.verdict_from(checks)
@@ -135,14 +136,14 @@ def _statement(truth, by, holds, drivers) -> str:
         agree.append("case I recovers every true value (0 % noise) and stays within its bounds "
                      "at 5 and 10 %")
     biased = [n for n in ("Clr", "Cnr", "Cnp")
-              if holds[f"cases II/III bias {n} (in the seed's direction)"]]
+              if holds[f"cases II/III bias {n} (in the paper's direction)"]]
     if biased:
-        agree.append("cases II/III bias " + ", ".join(biased) + " in the seed's direction")
-    sizes = "; ".join(f"{n} ours {_pct(o3[n], truth[n]):+.0f} % vs seed "
+        agree.append("cases II/III bias " + ", ".join(biased) + " in the paper's direction")
+    sizes = "; ".join(f"{n} ours {_pct(o3[n], truth[n]):+.0f} % vs paper "
                       f"{_pct(s3[n][0], truth[n]):+.0f} %" for n in ("Clr", "Cnr", "Cnp"))
-    larger = "; ".join(f"{n} ours {o2[n]:+.3f} vs seed {s2[n][0]:+.3f}"
+    larger = "; ".join(f"{n} ours {o2[n]:+.3f} vs paper {s2[n][0]:+.3f}"
                        for n in ("Cyb", "Cyp", "Cyda", "Clda"))
-    flip = ("case III flips the sign of Cnda as in the seed"
+    flip = ("case III flips the sign of Cnda as in the paper"
             if holds["case III flips the sign of Cnda"] else
             f"case III does not flip Cnda (ours {o3['Cnda']:+.4f}, seed {s3['Cnda'][0]:+.4f})")
     why = "; ".join(f"{n}: {LAG_WHAT[d]} alone gives {share:.0f} % of the shift"
@@ -150,12 +151,12 @@ def _statement(truth, by, holds, drivers) -> str:
                     if n in ("Cyb", "Cyp", "Cnp", "Cyda", "Cnda", "Cnr", "Clda"))
     return (f"Agrees: {'; '.join(agree) if agree else 'nothing'}. Differs: the sizes "
             f"(case III: {sizes}); Cyb, Cyp and the aileron derivatives move much further "
-            f"than in the seed (case II: {larger}); {flip}. Why, from the lag-by-lag "
+            f"than in the paper (case II: {larger}); {flip}. Why, from the lag-by-lag "
             f"decomposition: {why}. The aileron-sidewash lag is the reconstructed quantity "
-            "behind most of the difference: its steady size is pinned by the seed's Table 2 "
+            "behind most of the difference: its steady size is pinned by the paper's Table 2 "
             "(k8 a_v dsig/dda = 0.1209, through the calibrated C_L_delta_a), but its time "
             "scale (an S-curve reaching the fin at t ~ 2 l_v/u, from our Biot-Savart geometry "
-            "and the Eq. 2 fit) is ours; the seed's lost Fig. 3 fixed it. We did not tune the "
+            "and the Eq. 2 fit) is ours; the paper's lost Fig. 3 fixed it. We did not tune the "
             "model to force agreement.")
 
 

@@ -1,4 +1,4 @@
-"""Seed Table 2: equivalent aileron derivatives (Eqs. 17-19), true vs case II/III estimates.
+"""The paper's Table 2: equivalent aileron derivatives (Eqs. 17-19), true vs case II/III estimates.
 
 A case III aileron estimate IS an estimate of the equivalent derivative C''; a case II
 estimate becomes one after adding the Eq. 18 offsets (paper.table2). The bias
@@ -14,15 +14,15 @@ from bayeslat.paper import published
 from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets
 from bayeslat.aero.indicial_exact import aileron_vortex_offsets
 
-#: the seed's implied Eq. 18 terms: C'' - C from its Tables 1 and 2
+#: the paper's implied Eq. 18 terms: C'' - C from its Tables 1 and 2
 PAPER_OFFSETS = {n: published.TABLE2[n]["true"] - published.TABLE1_TRUE[n]
                 for n in AILERON_DERIVATIVES}
 NEAR = 0.01      # "sits at the equivalent": within 0.01 per rad
 
 
 def run(out_dir, fast: bool = False) -> dict:
-    """Table 2 beside the seed, the Eq. 18 terms, and what moves the estimates off them."""
-    st = kit.Study("table2", "Equivalent aileron derivatives (seed Table 2)", out_dir, fast)
+    """Table 2 beside the paper, the Eq. 18 terms, and what moves the estimates off them."""
+    st = kit.Study("table2", "Equivalent aileron derivatives (the paper's Table 2)", out_dir, fast)
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, noise="0 % (the Table 1 maneuver)", duration_s=s.duration)
     st.seed(noise=kit.NOISE_SEED)
@@ -43,12 +43,12 @@ def run(out_dir, fast: bool = False) -> dict:
                      dec["aileron downwash lag (Eq. 3) only"][n] + offsets[n],
                      dec["aileron sidewash lag (Eq. 2) only"][n] + offsets[n]])
     st.table("table2", "Table 2 (Lambda = 30 deg): equivalent aileron derivatives, ours beside "
-             "the seed's",
-             ["parameter", "steady true", "true C''", "seed true C''", "ours II", "seed II",
-              "ours III", "seed III", "ours II, Eq. 1 lag only", "ours II, Eq. 3 lag only",
+             "the paper's",
+             ["parameter", "steady true", "true C''", "paper true C''", "ours II", "paper II",
+              "ours III", "paper III", "ours II, Eq. 1 lag only", "ours II, Eq. 3 lag only",
               "ours II, Eq. 2 lag only"], rows,
-             formats={c: ".4f" for c in ("steady true", "true C''", "seed true C''", "ours II",
-                                         "seed II", "ours III", "seed III",
+             formats={c: ".4f" for c in ("steady true", "true C''", "paper true C''", "ours II",
+                                         "paper II", "ours III", "paper III",
                                          "ours II, Eq. 1 lag only", "ours II, Eq. 3 lag only",
                                          "ours II, Eq. 2 lag only")},
              note="Case II estimates are shown as equivalents (estimate + Eq. 18 offset). The "
@@ -56,7 +56,7 @@ def run(out_dir, fast: bool = False) -> dict:
                   "at their steady values; paper.bias_decomposition).",
              text_columns=("parameter",))
     st.table("eq18_terms", "The steady aileron-vortex terms of Eq. 18 (per rad)",
-             ["term", "ours", "seed (implied by Tables 1, 2)"],
+             ["term", "ours", "paper (implied by Tables 1, 2)"],
              [["k8 a_v dsig/dda (C''yda = Cyda - it)", terms["k8_av_dsigma_dda"],
                -PAPER_OFFSETS["Cyda"]],
               ["k11 a_v dsig/dda (C''nda = Cnda + it)", terms["k11_av_dsigma_dda"],
@@ -67,15 +67,15 @@ def run(out_dir, fast: bool = False) -> dict:
               ["  of which k10 a_v dsig/dda (fin sidewash)", terms["k10_av_dsigma_dda"], None],
               ["  of which k9 a_t deps/dalpha alpha_delta (tail downwash)",
                terms["k9_at_deps_alpha_delta"], None]],
-             formats={"ours": ".4f", "seed (implied by Tables 1, 2)": ".4f"},
-             note="C_L_delta_a is calibrated so that the k8 term is the seed's 0.1209 "
+             formats={"ours": ".4f", "paper (implied by Tables 1, 2)": ".4f"},
+             note="C_L_delta_a is calibrated so that the k8 term is the paper's 0.1209 "
                   "(docs/vortex.md section 9); the k11 term follows with l_v/b.",
              text_columns=("term",))
 
     true_match = {n: abs(table[n]["true_equivalent"] - paper_t2[n]["true"]) <= 1e-3
                   for n in AILERON_DERIVATIVES}
     for n in AILERON_DERIVATIVES:
-        st.finding("Table 2", f"true C''{n[1:]} equals the seed's (to 0.001)", true_match[n],
+        st.finding("Table 2", f"true C''{n[1:]} equals the paper's (to 0.001)", true_match[n],
                    f"ours {table[n]['true_equivalent']:+.4f}, seed {paper_t2[n]['true']:+.4f}")
     near = {(n, c): abs(table[n][c] - table[n]["true_equivalent"]) <= NEAR
             for n in AILERON_DERIVATIVES for c in ("II", "III")}
@@ -105,11 +105,11 @@ def run(out_dir, fast: bool = False) -> dict:
         + f" ({table['Cyda']['true_equivalent']:+.4f}; C_L_delta_a calibrated to it) and C''nda "
         + ("matches" if true_match["Cnda"] else "differs")
         + f" ({table['Cnda']['true_equivalent']:+.4f} vs {paper_t2['Cnda']['true']:+.4f}); C''lda "
-        f"{table['Clda']['true_equivalent']:+.4f} vs the seed's {paper_t2['Clda']['true']:+.4f}: our "
+        f"{table['Clda']['true_equivalent']:+.4f} vs the paper's {paper_t2['Clda']['true']:+.4f}: our "
         f"tail-downwash term k9 a_t deps/dalpha alpha_delta = {terms['k9_at_deps_alpha_delta']:.4f} "
-        f"adds to the fin term {terms['k10_av_dsigma_dda']:.4f}, while the seed's difference "
+        f"adds to the fin term {terms['k10_av_dsigma_dda']:.4f}, while the paper's difference "
         f"{-PAPER_OFFSETS['Clda']:.4f} holds room for one of them only (DATCOM deps/dalpha "
-        "stands in for the seed's one-panel gradient). Estimates: the seed's case II/III "
+        "stands in for the paper's one-panel gradient). Estimates: the paper's case II/III "
         f"estimates lie {', '.join(f'{n} {paper_dist[n]:.3f}' for n in AILERON_DERIVATIVES)} "
         f"from its C''; ours lie {', '.join(f'{n} {ours_dist[n]:.3f}' for n in AILERON_DERIVATIVES)} "
         "from ours, on the far side of the steady value. Why: on data carrying the Eq. 1 or "
@@ -117,6 +117,6 @@ def run(out_dir, fast: bool = False) -> dict:
         f"{max(without2['Cyda'], without2['Cnda']):.4f} for Cyda, Cnda); the aileron-sidewash "
         "lag of Eq. 2 (its time scale reconstructed by us, see Table 1) moves them off. What "
         "survives: the true C''nda is positive, made so by the aileron vortex system, as the "
-        "seed says" + ("; the case III estimate follows it in ours too." if table["Cnda"]["III"] > 0
+        "paper says" + ("; the case III estimate follows it in ours too." if table["Cnda"]["III"] > 0
                        else "; our case III estimate does not follow it."))
     return st.finish()

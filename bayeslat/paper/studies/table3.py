@@ -1,4 +1,4 @@
-"""Seed Table 3: % change of the estimates between two input forms, 5 % noise, per case.
+"""The paper's Table 3: % change of the estimates between two input forms, 5 % noise, per case.
 
 Each form's estimate is the mean over three noise seeds (as paper.table3), so the change
 measures the systematic dependence on the input rather than one noise draw; the noise
@@ -21,8 +21,8 @@ PAPER_NAMES = tuple(published.TABLE3["I"])
 
 
 def run(out_dir, fast: bool = False) -> dict:
-    """Table 3 beside the seed, with the noise floor of our case I changes."""
-    st = kit.Study("table3", "Sensitivity of the estimates to the input form (seed Table 3)",
+    """Table 3 beside the paper, with the noise floor of our case I changes."""
+    st = kit.Study("table3", "Sensitivity of the estimates to the input form (the paper's Table 3)",
                    out_dir, fast)
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, forms=" vs ".join(FORMS), noise="5 %",
@@ -50,18 +50,18 @@ def run(out_dir, fast: bool = False) -> dict:
     rows = [[n, published.TABLE3["I"][n], change["I"][n], floor[n],
              published.TABLE3["II"][n], change["II"][n],
              published.TABLE3["III"][n], change["III"][n]] for n in PAPER_NAMES]
-    pct = {c: ".2f" for c in ("seed I %", "ours I %", "ours I noise floor %", "seed II %",
-                              "ours II %", "seed III %", "ours III %")}
+    pct = {c: ".2f" for c in ("paper I %", "ours I %", "ours I noise floor %", "paper II %",
+                              "ours II %", "paper III %", "ours III %")}
     st.table("table3", f"Table 3 (Lambda = 30 deg, 5 % noise): % change of the estimates, "
-             f"input '{a}' vs '{b}'", ["parameter", "seed I %", "ours I %",
-                                       "ours I noise floor %", "seed II %", "ours II %",
-                                       "seed III %", "ours III %"], rows, formats=pct,
+             f"input '{a}' vs '{b}'", ["parameter", "paper I %", "ours I %",
+                                       "ours I noise floor %", "paper II %", "ours II %",
+                                       "paper III %", "ours III %"], rows, formats=pct,
              note="Noise floor: 1 sd of the change that noise alone leaves in a mean over "
                   f"{len(kit.TABLE3_SEEDS)} seeds (mean CRB / sqrt(seeds), both forms). The "
-                  "seed does not say which two input forms it compared.",
+                  "paper does not say which two input forms it compared.",
              text_columns=("parameter",))
     others = [n for n in names if n not in PAPER_NAMES]
-    st.table("table3_other", "The other derivatives (not in the seed's Table 3)",
+    st.table("table3_other", "The other derivatives (not in the paper's Table 3)",
              ["parameter", "ours I %", "ours I noise floor %", "ours II %", "ours III %"],
              [[n, change["I"][n], floor[n], change["II"][n], change["III"][n]] for n in others],
              formats={c: ".2f" for c in ("ours I %", "ours I noise floor %", "ours II %",
@@ -85,18 +85,18 @@ def run(out_dir, fast: bool = False) -> dict:
         "partly agrees" if sum(least.values()) >= len(least) / 2 else "differs")
     st.statement(
         "Table 3", verdict,
-        f"Case I changes least for {sum(least.values())} of {len(least)} derivatives (seed: "
+        f"Case I changes least for {sum(least.values())} of {len(least)} derivatives (paper: "
         f"all); our largest case I change is {change['I'][worst['I']]:.2f} % ({worst['I']}; "
-        f"seed <= {max(published.TABLE3['I'].values()):.2f} %), "
+        f"paper <= {max(published.TABLE3['I'].values()):.2f} %), "
         + ("all within 3 noise floors of three 5 %-noise seeds, so what remains is noise"
            if len(in_noise) == len(PAPER_NAMES) else
            f"{len(in_noise)} of {len(PAPER_NAMES)} within 3 noise floors")
         + f". Cases II/III: up to {change['II'][worst['II']]:.0f} % ({worst['II']}) and "
-        f"{change['III'][worst['III']]:.0f} % ({worst['III']}); the seed's largest are "
+        f"{change['III'][worst['III']]:.0f} % ({worst['III']}); the paper's largest are "
         f"{published.TABLE3['II'][paper_worst['II']]:.1f} % and "
         f"{published.TABLE3['III'][paper_worst['III']]:.1f} % ({paper_worst['III']}). Sizes "
         "differ because the case II/III biases differ (Table 1: our aileron-sidewash lag; a "
-        "% change is large where the estimate is near zero: the seed's case II Cnp is "
+        "% change is large where the estimate is near zero: the paper's case II Cnp is "
         f"{published.TABLE1_CASE2['Cnp'][0]:+.4f}, ours {mean[a, 'II']['Cnp']:+.4f}) and "
-        f"because the seed's two input forms are not known (ours: '{a}' and '{b}').")
+        f"because the paper's two input forms are not known (ours: '{a}' and '{b}').")
     return st.finish()

@@ -1,7 +1,7 @@
-"""The seed's closing study: the relative weight of the fin sidewash and the tail downwash
+"""The paper's closing study: the relative weight of the fin sidewash and the tail downwash
 of the aileron vortex system, for the study airplane and for larger horizontal tails.
 
-The seed: "for the example airplane, sidewash effect due to vortex system for aileron
+The paper: "for the example airplane, sidewash effect due to vortex system for aileron
 deflection were more significant than the downwash effects. A large horizontal tail or a
 canard configuration may, however, lead to downwash effects being comparable to
 sidewash." Compared here through the steady Eq. 18 terms (k10 a_v dsig/dda against
@@ -43,7 +43,7 @@ def scaled_tail(aircraft, factor: float):
 
 def run(out_dir, fast: bool = False) -> dict:
     """Eq. 18 terms against tail size, and the lag-by-lag effect on the estimates."""
-    st = kit.Study("tail_weight", "Fin sidewash vs tail downwash (the seed's closing study)",
+    st = kit.Study("tail_weight", "Fin sidewash vs tail downwash (the paper's closing study)",
                    out_dir, fast)
     s = kit.settings(fast)
     st.setting(aircraft=s.aircraft, factors=list(FACTORS), estimated_for=list(ESTIMATED),
@@ -111,7 +111,7 @@ def run(out_dir, fast: bool = False) -> dict:
     st.statement(
         "Closing study (tail weight)", verdict,
         f"Study airplane: the aileron sidewash terms ({all_side:.4f} per rad in C''yda, C''lda, "
-        f"C''nda together) outweigh the downwash ({down1:.4f}, C''lda only), as the seed "
+        f"C''nda together) outweigh the downwash ({down1:.4f}, C''lda only), as the paper "
         f"says; in the roll term alone they are "
         + ("comparable" if 0.5 < down1 / side1 < 2 else "unequal")
         + f" ({side1:.4f} vs {down1:.4f}) and so are their effects on the Clda estimate "
@@ -119,7 +119,7 @@ def run(out_dir, fast: bool = False) -> dict:
         f"of {big:g} x the area the downwash roll term grows to "
         f"{tb['k9_at_deps_alpha_delta']:.4f} ({tb['k9_at_deps_alpha_delta'] / tb['k10_av_dsigma_dda']:.1f} "
         f"x the sidewash's) and its lag shifts Clda by {s3_b:+.4f} against {s2_b:+.4f}: a larger "
-        "tail makes the downwash comparable to the sidewash, as the seed expects. Our "
+        "tail makes the downwash comparable to the sidewash, as the paper expects. Our "
         "downwash is the larger of the two possible readings (DATCOM deps/dalpha for the "
-        "seed's one-panel gradient; docs/vortex.md section 9).")
+        "paper's one-panel gradient; docs/vortex.md section 9).")
     return st.finish()

@@ -1,9 +1,10 @@
-"""Seed Figs. 1-4: the vortex systems, exact vs fitted indicial responses, fit quality.
+"""The paper's Figs. 1-4: the vortex systems, exact vs fitted indicial responses, fit quality.
 
-The exact responses come from Biot-Savart on the seed's vortex systems (bayeslat.aero.vortex,
-bayeslat.aero.indicial); the forms of seed Eqs. 1-3 are fitted to them. The seed's own curves
-are lost in its OCR copy, so its claim is compared in words: "except for the region very
-near to the origin, the matching is reasonably good".
+The exact responses come from Biot-Savart on the paper's vortex systems
+(bayeslat.aero.vortex, bayeslat.aero.indicial); the forms of the paper's Eqs. 1-3 are
+fitted to them. The paper's own curves are lost in its OCR copy, so its claim is compared
+in words: "except for the region very near to the origin, the matching is reasonably
+good".
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ GOOD_RMS, GOOD_MAX, GOOD_FREQ = 5.0, 15.0, 10.0
 
 def run(out_dir, fast: bool = False) -> dict:
     """Figs. 1-4 and the fit-quality table (fast and full runs are the same size)."""
-    st = kit.Study("vortex", "Vortex systems and indicial responses (seed Figs. 1-4)",
+    st = kit.Study("vortex", "Vortex systems and indicial responses (the paper's Figs. 1-4)",
                    out_dir, fast)
     st.setting(airplanes=", ".join(AIRPLANES), core="Vatistas n = 2, r_c = 0.05 cbar",
                fit_region="tau = 2ut/c_r >= 2 (and, for Eq. 3, outside 3 core radii of the "
@@ -43,7 +44,7 @@ def run(out_dir, fast: bool = False) -> dict:
     with st.timer("figures"):
         for system, label in (("sideslip", "1a"), ("aileron", "1b")):
             st.figure(f"fig1{label[-1]}", plot_vortex_system("navion-sweep30", system, t=0.15),
-                      f"Seed Fig. {label}: the {system} vortex system of navion-sweep30 at "
+                      f"The paper's Fig. {label}: the {system} vortex system of navion-sweep30 at "
                       "t = 0.15 s over the planform, control points R1, R2 (stabilator) and "
                       "R3 (fin).")
         for response, (fig_label, what) in RESPONSES.items():
@@ -68,12 +69,12 @@ def run(out_dir, fast: bool = False) -> dict:
                            f3.L, f3.M, f3.N])
     pct = {c: ".2f" for c in ("RMS all %", "max all %", "RMS tau>2 %", "max tau>2 %",
                               "RMS fit %", "max fit %", "freq %")}
-    st.table("fit_quality", "Fit quality of seed Eqs. 1-3 (errors in % of |steady value|)",
+    st.table("fit_quality", "Fit quality of the paper's Eqs. 1-3 (errors in % of |steady value|)",
              ["airplane", "sweep (deg)", "figure", "response", "steady value",
               "RMS all %", "max all %", "RMS tau>2 %", "max tau>2 %", "RMS fit %",
               "max fit %", "freq %"], rows, formats=pct,
              note="freq: max over 0.1-10 rad/s of |s L{exact} - s L{form}| / max |s L{exact}|. "
-                  "The seed prints no numbers for its fits (its Figs. 2-4 are lost in the OCR "
+                  "The paper prints no numbers for its fits (its Figs. 2-4 are lost in the OCR "
                   "copy).", text_columns=("airplane", "figure", "response"))
     st.table("constants", "Fitted constants of Eqs. 1-3 (dimensionless in tau = 2ut/c_r)",
              ["airplane", "D", "E", "F", "G", "H", "I", "J", "K", "L", "M", "N"], const_rows,
@@ -93,7 +94,7 @@ def run(out_dir, fast: bool = False) -> dict:
     smallest_effect = min(r[3] for r in cost_rows if r[1] == "da")
 
     st.statement("Fig. 1", "not compared",
-                 "The seed's drawing is lost in the OCR copy; ours follows its text: the "
+                 "The paper's drawing is lost in the OCR copy; ours follows its text: the "
                  "wake of the sideslipping wing turns with beta and its centre vortex is "
                  "parallel to the tip vortices (Fig. 1a); the full-span aileron puts a "
                  "double-strength centre vortex under the fin (Fig. 1b); trailing legs move "
@@ -124,7 +125,7 @@ def run(out_dir, fast: bool = False) -> dict:
                      f"Seed: 'except for the region very near to the origin, the matching is "
                      f"reasonably good' ({what}). Ours, fitted region: {'; '.join(parts)} "
                      f"(criteria: RMS <= {GOOD_RMS:g} %, max <= {GOOD_MAX:g} %, frequency "
-                     f"<= {GOOD_FREQ:g} %). {why} The seed's curves cannot be compared: its "
+                     f"<= {GOOD_FREQ:g} %). {why} The paper's curves cannot be compared: its "
                      "figures are lost in the OCR copy.")
     st.text(f"Downstream, the fitted forms change the case I frequency responses by at most "
             f"{worst_cost:.1f} % of their peak against the exact (numerically transformed) "
