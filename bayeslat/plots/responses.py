@@ -1,4 +1,4 @@
-"""Frequency- and time-response figures (seed Figs. 6 and 7). Plotting only."""
+"""Frequency- and time-response figures (the paper's Figs. 6 and 7). Plotting only."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ INPUT_LABELS = ("rudder", "aileron")
 
 
 def plot_yaw_rate_responses(responses, fig: Figure | None = None) -> Figure:
-    """Seed Fig. 6: |r/input| for each label of a ``paper.FrequencyResponses``."""
+    """The paper's Fig. 6: |r/input| for each label of a ``paper.FrequencyResponses``."""
     fig = fig or Figure(figsize=(9, 4), layout="constrained")
     axes = fig.subplots(1, 2)
     styles = ("-", "--", ":")
@@ -21,12 +21,13 @@ def plot_yaw_rate_responses(responses, fig: Figure | None = None) -> Figure:
         ax.set_ylabel(f"|r / {INPUT_LABELS[j]}| (1/s)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("Yaw-rate frequency response (seed Fig. 6)")
+    fig.suptitle("Yaw-rate frequency response (the paper's Fig. 6)")
     return fig
 
 
 def plot_time_responses(histories: dict, fig: Figure | None = None,
-                        title: str = "Measured vs estimated responses (seed Fig. 7)") -> Figure:
+                        title: str = "Measured vs estimated responses (the paper's Fig. 7)",
+                        ) -> Figure:
     """Measured outputs and each model's simulated outputs against time."""
     fig = fig or Figure(figsize=(8, 9), layout="constrained")
     axes = fig.subplots(5, 1, sharex=True)

@@ -46,8 +46,8 @@ def run(out_dir, fast: bool = False) -> dict:
              [[r["parameter"], r["mle"], r["crb"], r["mean"], r["sd"], r["shift_crb"],
                r["sd_crb"], r["skewness"], r["flagged"], r["reason"]] for r in rows],
              formats={"(mean - MLE)/CRB": ".3f", "sd/CRB": ".3f", "skewness": ".2f"},
-             note="Limits (spec 7): |mean - MLE| <= 0.2 CRB, sd/CRB in [0.8, 1.25]. dx_*: the "
-                  "boundary nuisance parameters.", text_columns=("parameter", "reason"))
+             note="Limits where the posterior is near Gaussian: |mean - MLE| <= 0.2 CRB, "
+                  "sd/CRB in [0.8, 1.25]. dx_*: the boundary nuisance parameters.", text_columns=("parameter", "reason"))
     flagged = [r for r in rows if r["flagged"]]
     st.finding("posterior vs MLE", "case I posterior reproduces the MLE and its bounds "
                "(every parameter)", not flagged,
