@@ -24,8 +24,8 @@ from io import BytesIO
 import numpy as np
 from IPython.display import Image, display
 
+from bayeslat import add_noise, simulate_flight
 from bayeslat.names import OUTPUT_NAMES
-from bayeslat.sim.simulate import add_noise, simulate_flight
 
 FAST = os.environ.get("BAYESLAT_FAST", "0") == "1"
 duration = 30.0 if FAST else 60.0
@@ -50,9 +50,7 @@ validation = lagged(simulate_flight("navion-sweep30", input="3211", case="III",
                                     duration=duration), "p", 0.06, 2)
 
 # %%
-from bayeslat.data.frequency import FrequencyData
-from bayeslat.loop.loop import diagnose
-from bayeslat.model.lateral import LateralModel
+from bayeslat import FrequencyData, LateralModel, diagnose
 from bayeslat.plots.diagnose import residual_spectra_figure
 
 model = LateralModel("navion-sweep30", "III")

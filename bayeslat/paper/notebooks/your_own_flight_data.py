@@ -77,11 +77,9 @@ az.summary(idata, var_names=["Cyb", "Clp", "Cnb", "Cnr", "Clda", "Cndr"])
 # ## The same in Python
 
 # %%
-from bayeslat.data.io import read_flight_data
-from bayeslat.inference.likelihood import Likelihood
-from bayeslat.data.frequency import FrequencyData
-from bayeslat.inference.mle import equation_error_start, fit as mle_fit
-from bayeslat.model.lateral import LateralModel
+from bayeslat import (FrequencyData, LateralModel, Likelihood, equation_error_start,
+                      read_flight_data)
+from bayeslat import fit as mle_fit     # `fit` above holds the FIT.json document
 
 data = read_flight_data(work / "maneuver.csv")
 likelihood = Likelihood(LateralModel(data.metadata["aircraft"], "III"),
