@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_output(p, "LOOP.json to write")
 
     p = sub.add_parser("study", help="run a study (bayeslat list studies) and write its report",
-                       description="Run a study of the seed paper's reproduction (shipped "
+                       description="Run a study of the paper's reproduction (shipped "
                        "with the package) and write its tables, figures and report into a "
                        "folder.")
     p.add_argument("name", help="study name, or 'paper' for all of them")

@@ -2,7 +2,7 @@
 
 Levenberg-Marquardt on J(theta) = sum_k v_k^H S^{-1} v_k with exact sensitivities; the
 noise covariance S is re-estimated from the residuals after every accepted step and once
-more at convergence (spec section 6). Convergence: relative cost change below ``rtol``
+more at convergence (docs/model.md section 6). Convergence: relative cost change below ``rtol``
 and every step below ``step_tol`` Cramer-Rao bounds, with S settled.
 
 Bounds: CRB = sqrt(diag F^{-1}), F = 2 Re sum_k J_k^H S^{-1} J_k. Optionally
