@@ -17,10 +17,12 @@
   give the same numbers.
 * ``twin_otter_mle_s``: wall time of the Twin Otter f1_017 MLE (equation-error start +
   ``mle.fit``, SIDPAC weighting, 13 parameters, 71 frequencies, from the spectra),
-  fastest of 15 runs (median and CPU time beside); baselines
-  ``twin_otter_mle_numpy_solve_s`` (the same fit on the numpy-solve likelihood) and
-  ``sidpac_fdoe_reference_s`` (2.7 s: SIDPAC's fdoe on this problem under GNU Octave here,
-  a quoted figure, not measured by this run).
+  fastest of 15 runs (median and CPU time beside); baseline
+  ``sidpac_fdoe_reference_s`` (2.7 s: SIDPAC's fdoe on this problem under GNU Octave on a
+  2-core machine, a quoted figure, not measured by this run).
+* ``process_noise_cost_ratio``: the process-noise log-likelihood (one gust channel, noise
+  model fixed, no gradients) against the white one on the same 64 walkers x 100
+  frequencies (target <= 2).
 * ``ess1000_s``: seconds to 1000 effective samples of the slowest parameter of the case I
   posterior (18 parameters: 14 derivatives, 4 boundary terms), one core (a child process
   pinned to one CPU, BLAS at one thread): burn-in time plus 1000 / (ESS per second of
