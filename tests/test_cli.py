@@ -7,14 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from bayeslat.cli import main
+from conftest import run_cli
 from bayeslat.data.csv import read_csv
 
 
-def run(capsys, *argv):
-    code = main(list(map(str, argv)))
-    out, err = capsys.readouterr()
-    return code, out, err
+run = run_cli
 
 
 def test_simulate_writes_valid_data_and_refuses_to_clobber(tmp_path, capsys):

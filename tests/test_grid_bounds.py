@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import assert_posterior_matches_bound
 
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.grid_bounds import bin_kernel
@@ -84,8 +85,4 @@ def test_posterior_on_the_zoom_grid_matches_the_corrected_bound(clean):
     post = Posterior(L, r)
     assert post.adjustment is not None
     res = sample(post, walkers=48, steps=1500, burn=300, seed=2)
-    k = L.n_model
-    shift = (res.mean[:k] - r.values[:k]) / r.bounds[:k]
-    ratio = res.sd[:k] / r.bounds[:k]
-    assert np.all(np.abs(shift) <= 0.2), shift
-    assert np.all((ratio >= 0.8) & (ratio <= 1.25)), ratio
+    assert_posterior_matches_bound(r, res, L.n_model)

@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import assert_posterior_matches_bound
 
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.estimate import estimate, mixture_threshold
@@ -138,3 +139,17 @@ def test_process_noise_is_off_with_sidpac_weighting_and_refused_names(clean):
     with pytest.raises(Exception, match="process-noise mode"):
         estimate(L, process_noise="maybe")
     assert math.isfinite(r.log_likelihood)
+
+
+def test_posterior_with_process_noise_matches_the_mle_and_its_bound(clean):
+    from bayeslat.inference.posterior import Posterior
+    from bayeslat.inference.sampler import sample
+
+    _, fd = clean
+    model = LateralModel(AC, "III")
+    L = Likelihood(model, _turbulent(fd, model, 5))
+    r = estimate(L, process_noise="on", candidates=("beta_gust",))
+    post = Posterior(L, r)
+    assert post.describe()["likelihood_adjusted"] == 1
+    res = sample(post, walkers=48, steps=1500, burn=300, seed=3)
+    assert_posterior_matches_bound(r, res, L.n_model)

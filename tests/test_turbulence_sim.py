@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from bayeslat.aircraft import load_aircraft
-from bayeslat.cli import main
+from conftest import run_cli
 from bayeslat.data.csv import read_csv
 from bayeslat.data.fourier import fourier_transform
 from bayeslat.errors import BayeslatError, ModelError
@@ -258,10 +258,7 @@ def test_bad_disturbances_raise_errors():
 
 
 # ----------------------------------------------------------------------- command line
-def run(capsys, *argv):
-    code = main(list(map(str, argv)))
-    out, err = capsys.readouterr()
-    return code, out, err
+run = run_cli
 
 
 def test_cli_simulate_with_turbulence_writes_it_and_its_metadata(tmp_path, capsys):

@@ -1,0 +1,21 @@
+"""Helpers shared by several test modules."""
+
+import numpy as np
+
+from bayeslat.cli import main
+
+
+def run_cli(capsys, *argv):
+    """Run ``bayeslat ARGV...`` in-process: (exit code, stdout, stderr)."""
+    code = main(list(map(str, argv)))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_posterior_matches_bound(fit_result, posterior_result, n_model):
+    """|mean - MLE| <= 0.2 bound and sd/bound in [0.8, 1.25] for the model parameters."""
+    bound = fit_result.bounds[:n_model]
+    shift = (posterior_result.mean[:n_model] - fit_result.values[:n_model]) / bound
+    ratio = posterior_result.sd[:n_model] / bound
+    assert np.all(np.abs(shift) <= 0.2), shift
+    assert np.all((ratio >= 0.8) & (ratio <= 1.25)), ratio
