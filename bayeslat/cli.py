@@ -362,10 +362,8 @@ def _cmd_list(args) -> int:
         for name, text in INPUT_FORMS.items():
             print(f"{name:10s} {text}")
     elif args.what == "effects":
-        try:
-            from bayeslat.model.effects import EFFECT_KINDS
-        except ImportError:
-            EFFECT_KINDS = {}
+        from bayeslat.model.effects import EFFECT_KINDS
+
         for name, text in EFFECT_KINDS.items():
             print(f"{name:28s} {text}")
     else:

@@ -32,8 +32,9 @@ from bayeslat.inference.mle import FitResult, equation_error_start, fit, grid_co
 from bayeslat.inference.process_noise import LOG_TAU_BOUNDS, NoiseState, ProcessNoiseLikelihood
 from bayeslat.names import PROCESS_NOISE_MODES
 
-#: channels tried by default, in order: a lateral gust, then process noise on p and r
-CANDIDATES = ("beta_gust", "p_process", "r_process")
+#: channels tried by default, in order: a lateral gust, process noise on p and r, the gust
+#: gradients in roll and yaw (the evidence picks among them)
+CANDIDATES = ("beta_gust", "p_process", "r_process", "p_gust", "r_gust")
 ALPHA = 0.01
 
 

@@ -25,12 +25,12 @@ import numpy as np
 from bayeslat.aero.forms import SampledIndicial, UnsteadyForms, steady_value
 from bayeslat.aero.indicial import unsteady_forms
 from bayeslat.aircraft import load_aircraft
-from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
+from bayeslat.model.equivalent import (AILERON_DERIVATIVES, aileron_offsets, as_equivalent,
+                                       equivalent_derivatives)
 from bayeslat.data.record import FlightData
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.mle import FitResult, equation_error_start, fit
-from bayeslat.model.equivalent import AILERON_DERIVATIVES, aileron_offsets, equivalent_derivatives
 from bayeslat.model.lateral import LateralModel
 from bayeslat.paper.executor import executor_options, run_tasks
 from bayeslat.paper.published import TABLE1_CASE2, TABLE1_CASE3
@@ -174,8 +174,7 @@ def table2(fits: list[CaseFit], settings: StudySettings = StudySettings(),
         row = {"steady": steady[name], "true_equivalent": true_eq[name]}
         for f in fits:
             if f.noise == noise and f.case in ("II", "III"):
-                est = f.result.value(name)
-                row[f.case] = est + (offsets[name] if f.case == "II" else 0.0)
+                row[f.case] = as_equivalent(f.estimates(), f.case, offsets)[name]
         rows[name] = row
     return rows
 

@@ -73,6 +73,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.linalg import expm
 
+from bayeslat.aircraft import load_aircraft
 from bayeslat.errors import DataError, ModelError
 from bayeslat.data.record import FlightData
 from bayeslat.aero.forms import UnsteadyForms, steady_value
@@ -249,8 +250,6 @@ def simulate(aircraft, t, u, *, case: str = "III", forms: UnsteadyForms | None =
     dict of str to numpy.ndarray
         With ``return_disturbances``: each requested channel's time history ``(n,)``.
     """
-    from bayeslat.aircraft import load_aircraft
-
     aircraft = load_aircraft(aircraft)
     case = _normalise_case(case)
     if ay not in AY_FORMS:
@@ -433,8 +432,6 @@ def simulate_flight(aircraft, *, input: str = "paper", case: str = "I", noise: f
         turbulence its channels as ``turbulence``, ``turbulence_seed`` and per channel
         ``turbulence_<channel>_spectrum``, ``_sigma_<unit>``, ``_tau_s`` and ``_L_m``).
     """
-    from bayeslat.aircraft import load_aircraft
-
     aircraft = load_aircraft(aircraft)
     case = _normalise_case(case)
     if not (duration > 0 and dt > 0 and duration / dt >= 2):
