@@ -86,3 +86,20 @@ def test_complex_gaussian_noise_bounds_match_monte_carlo():
     crb = np.mean(bounds, axis=0)
     # 30 seeds: the sample sd scatters by ~13 % (1/sqrt(2*29)); allow 3 sigma.
     assert np.all(np.abs(sd / crb - 1) < 0.40), sd / crb
+
+
+def test_convergence_flag_follows_the_optimum_not_the_noise_loop():
+    """Noise-free data: the fit sits at the truth and says converged, even with one noise
+    update allowed; stopped after two steps from a far start it says not converged."""
+    from bayeslat.data.frequency import FrequencyData as FD
+    from bayeslat.inference.mle import equation_error_start, fit
+    from bayeslat.sim.simulate import simulate_flight
+
+    data = simulate_flight("navion-sweep30", input="paper", case="III", duration=30.0, dt=0.02)
+    model = LateralModel("navion-sweep30", "III")
+    L = Likelihood(model, FD.from_flight(data, (0.1, 10.0)))
+    exact = fit(L, equation_error_start(L), max_outer=1)
+    assert exact.converged, exact.warnings
+    np.testing.assert_allclose(exact.model_values, model.theta0, atol=1e-5)
+    early = fit(L, L.theta0 * 0.5, max_iter=2)
+    assert not early.converged and any("not converged" in w for w in early.warnings)

@@ -147,6 +147,10 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         theta, v, J, extra, converged = _profile_polish(L, theta, lo, hi)
         total += extra
         S = _regularised(L.noise_covariance(v), L.data.Z)
+    if not converged and _at_optimum(J, v, S, step_tol):
+        # the noise-covariance loop may stall on data the model fits (almost) exactly,
+        # while theta sits at the optimum: judge convergence by the optimum itself
+        converged = True
     if not converged:
         warnings.append(f"not converged after {total} iterations "
                         f"(limit {max_iter}; noise covariance updates {max_outer})")
@@ -204,6 +208,24 @@ def grid_corrected(cov: np.ndarray, J: np.ndarray, S: np.ndarray, data,
         method + f", corrected for the correlation of bins on the {spacing:.4g} rad/s grid "
         f"(finer than 2 pi/T = {natural:.4g} rad/s; sandwich factors "
         f"{np.min(factors[informative]):.2f}-{np.max(factors[informative]):.2f})")
+
+
+def _at_optimum(J: np.ndarray, v: np.ndarray, S: np.ndarray, step_tol: float) -> bool:
+    """Whether theta is at a stationary point of the likelihood at S: the Gauss-Newton step
+    F^-1 g is below ``step_tol`` bounds in every informative parameter, or the Newton
+    decrement g^T F^-1 g (the gain in log-likelihood it promises) is below 1e-9."""
+    Sinv = np.linalg.inv(S)
+    F, g = information(J, Sinv), score(J, Sinv, v)
+    diag = np.diag(F)
+    idx = np.flatnonzero(diag > 1e-14 * max(diag.max(), 1e-300))
+    if not idx.size:
+        return True
+    Fi = F[np.ix_(idx, idx)]
+    step = np.linalg.lstsq(Fi, g[idx], rcond=None)[0]
+    bounds = np.sqrt(np.clip(np.diag(np.linalg.pinv(Fi)), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        small = np.all(np.abs(step) <= step_tol * np.where(bounds > 0, bounds, np.inf))
+    return bool(small or abs(float(g[idx] @ step)) < 1e-9)
 
 
 def _lm_fixed_noise(L, theta, v, J, S, lo, hi, max_steps, rtol, step_tol, state):
