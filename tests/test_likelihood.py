@@ -75,7 +75,7 @@ def test_complex_gaussian_noise_bounds_match_monte_carlo():
     model = LateralModel("navion-sweep30")
     truth = model.theta0
     estimates, bounds = [], []
-    for seed in range(30):
+    for seed in range(60):
         data = _spectral_data(model, np.zeros(4), noise=2e-4, seed=100 + seed)
         L = Likelihood(model, data, boundary="none")
         r = fit(L, truth)
@@ -83,5 +83,10 @@ def test_complex_gaussian_noise_bounds_match_monte_carlo():
         bounds.append(r.crb)
     sd = np.std(estimates, axis=0, ddof=1)
     crb = np.mean(bounds, axis=0)
-    # 30 seeds: the sample sd scatters by ~13 % (1/sqrt(2*29)); allow 3 sigma.
-    assert np.all(np.abs(sd / crb - 1) < 0.40), sd / crb
+    ratio = sd / crb
+    # 60 seeds: each sample sd scatters by ~9 % (1/sqrt(2*59)); allow 3 sigma.
+    assert np.all(np.abs(ratio - 1) < 0.30), ratio
+    # The mean over the 14 parameters scatters by ~3 %: a factor sqrt(2) (0.71 or 1.41)
+    # in every bound, the complex-Gaussian factor 2 of F forgotten or doubled, cannot
+    # pass. (S is estimated from 59 x 5 residuals, which lifts the ratio by ~2 %.)
+    assert abs(np.mean(ratio) - 1) < 0.12, np.mean(ratio)

@@ -5,6 +5,7 @@ Parameters are those of a light airplane (u = 53.6 m/s, c_r = 2.2 m, so 2u/c_r =
 
 from __future__ import annotations
 
+import mpmath as mp
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -65,7 +66,6 @@ def rel_error(value, reference):
 # --- the scaled exponential integral ------------------------------------------------------
 
 def test_exp_e1_matches_mpmath_across_the_plane_and_the_asymptotic_switch():
-    mp = pytest.importorskip("mpmath")
     mp.mp.dps = 30
     radii = [1e-3, 0.5, 3.0, 5.0, 20.0, 39.9, 40.0, 60.0, 300.0, 1e5]
     angles = np.concatenate([np.linspace(-np.pi, np.pi, 49)[1:-1], [np.pi - 1e-9, -np.pi + 1e-9]])

@@ -45,10 +45,13 @@ def test_sidpac_weighting_reproduces_published_estimates_and_bounds(reference):
     for name, published in reference["estimate"].items():
         bound = reference["cramer_rao"][name]
         ours = SIGN.get(name, 1.0) * result.value(name)
-        assert abs(ours - published) <= 0.5 * bound, (name, ours, published, bound)
+        # the estimates agree to within 0.16 published bounds (our spline transform
+        # against SIDPAC's rectangle sums)
+        assert abs(ours - published) <= 0.25 * bound, (name, ours, published, bound)
         # SIDPAC's information matrix omits the factor 2 of the complex-Gaussian
-        # Fisher information: its bounds are sqrt(2) times ours.
-        assert math.sqrt(2) * result.bound(name) == pytest.approx(bound, rel=0.30), name
+        # Fisher information: its bounds are sqrt(2) times ours. They agree within
+        # 0.7 %; the published bounds have two or three digits (0.00055: +-0.9 %).
+        assert math.sqrt(2) * result.bound(name) == pytest.approx(bound, rel=0.02), name
     assert any("finer than 2 pi/T" in w for w in result.warnings)
 
 
