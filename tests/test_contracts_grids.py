@@ -106,3 +106,18 @@ def test_uniform_grid_keeps_a_top_edge_on_a_step():
     omega = uniform_grid((0.1, 10.0), 0.1)
     assert omega.size == 100 and omega[-1] == pytest.approx(10.0, rel=1e-14)
     assert uniform_grid((0.1, 10.0 - 1e-3), 0.1).size == 99
+
+
+@pytest.mark.parametrize("band, step", [((0.1, math.inf), 0.1), ((0.0, 1.0), 0.1),
+                                        ((0.1, 1.0), 0.0), ((0.1, 1.0), math.inf),
+                                        ((1.0, 0.5), 0.1)])
+def test_uniform_grid_refuses_bands_and_steps_it_cannot_honour(band, step):
+    with pytest.raises(DataError):
+        uniform_grid(band, step)
+
+
+def test_natural_grid_refuses_an_infinite_band_and_keeps_a_one_point_band():
+    with pytest.raises(DataError):
+        natural_grid(10.0, (0.1, math.inf))
+    d = 2 * math.pi / 10.0
+    np.testing.assert_allclose(natural_grid(10.0, (0.9 * d, 1.1 * d)), [d], rtol=1e-15)
