@@ -180,3 +180,29 @@ def test_fourier_transform_is_exact_for_polynomials_where_omega_dt_exceeds_one()
                         for w in omega])
         got = fourier_transform(t, f(t), omega, method)
         np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-11)
+
+
+def test_batch_solve_matches_numpy():
+    from bayeslat.model.lateral import batch_solve
+    rng = np.random.default_rng(9)
+    A = rng.standard_normal((3, 7, 4, 4)) + 1j * rng.standard_normal((3, 7, 4, 4))
+    b = rng.standard_normal((3, 7, 4, 2)) + 1j * rng.standard_normal((3, 7, 4, 2))
+    np.testing.assert_allclose(batch_solve(A, b), np.linalg.solve(A, b), rtol=1e-10, atol=1e-12)
+
+
+def test_fit_json_and_as_dict_report_the_fit_itself(flight):
+    from bayeslat.inference.mle import fit, fit_json
+    model = LateralModel(AIRCRAFT, "III").with_parameters(Cyda={"free": False})
+    L = Likelihood(model, FrequencyData.from_flight(flight, (0.3, 8.0)))
+    r = fit(L, L.theta0)
+    doc = fit_json(r, L)
+    assert doc["converged"] is bool(r.converged) and doc["iterations"] == r.iterations
+    assert doc["outputs"] == ["beta", "p", "r", "phi", "ay"]
+    assert doc["free_parameters"] == list(L.names) and doc["n_frequencies"] == L.data.m
+    assert doc["boundary"] == "delta" and doc["grid"] == "natural 2*pi*k/T"
+    for i, name in enumerate(L.names):
+        entry = doc["parameters"][name]
+        assert entry == {"value": r.values[i], "crb": r.crb[i], "fixed": False}
+    assert doc["parameters"]["Cyda"] == {"value": 0.0, "crb": None, "fixed": True}
+    np.testing.assert_allclose(doc["correlation"], r.correlation, rtol=1e-15)
+    np.testing.assert_allclose(doc["noise_covariance"], np.real(r.noise_covariance), rtol=1e-15)
