@@ -203,7 +203,10 @@ def test_fit_json_and_as_dict_report_the_fit_itself(flight):
     assert doc["boundary"] == "delta" and doc["grid"] == "natural 2*pi*k/T"
     for i, name in enumerate(L.names):
         entry = doc["parameters"][name]
-        assert entry == {"value": r.values[i], "crb": r.crb[i], "fixed": False}
-    assert doc["parameters"]["Cyda"] == {"value": 0.0, "crb": None, "fixed": True}
-    np.testing.assert_allclose(doc["correlation"], r.correlation, rtol=1e-15)
+        assert entry == {"value": r.values[i], "crb": r.crb[i], "bound": r.bounds[i],
+                         "fixed": False}
+    assert doc["parameters"]["Cyda"] == {"value": 0.0, "crb": None, "bound": None, "fixed": True}
+    k = r.n_model
+    assert doc["correlation"]["parameters"] == list(L.names[:k])
+    np.testing.assert_allclose(doc["correlation"]["matrix"], r.correlation[:k, :k], rtol=1e-15)
     np.testing.assert_allclose(doc["noise_covariance"], np.real(r.noise_covariance), rtol=1e-15)

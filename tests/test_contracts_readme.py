@@ -1,8 +1,8 @@
 """The README's Table 1 excerpt against the published numbers and a recomputation.
 
 README.md shows four derivatives of Table 1 (Lambda = 30 deg, 0 % noise): the true value,
-our case I, II and III estimates, and the seed's case II and III estimates. The true and
-the seed's columns must be the published ones (bayeslat.paper.published); ours are
+our case I, II and III estimates, and the paper's case II and III estimates. The true and
+the paper's columns must be the published ones (bayeslat.paper.published); ours are
 recomputed here exactly as the table1 study does at 0 % noise (the case I maneuver
 simulated in the time domain, then each case fitted) and must round to the printed
 four decimals.
@@ -17,7 +17,7 @@ from bayeslat.paper import experiments as paper
 from bayeslat.paper.published import TABLE1_CASE2, TABLE1_CASE3, TABLE1_TRUE
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-COLUMNS = ("parameter", "true", "ours I", "ours II", "seed II", "ours III", "seed III")
+COLUMNS = ("parameter", "true", "ours I", "ours II", "paper II", "ours III", "paper III")
 
 
 def readme_table1():
@@ -43,11 +43,11 @@ def table():
     return rows
 
 
-def test_true_and_seed_columns_are_the_published_values(table):
+def test_true_and_paper_columns_are_the_published_values(table):
     for name, row in table.items():
         assert row["true"] == pytest.approx(TABLE1_TRUE[name], abs=5e-5), name
-        assert row["seed II"] == pytest.approx(TABLE1_CASE2[name][0], abs=5e-5), name
-        assert row["seed III"] == pytest.approx(TABLE1_CASE3[name][0], abs=5e-5), name
+        assert row["paper II"] == pytest.approx(TABLE1_CASE2[name][0], abs=5e-5), name
+        assert row["paper III"] == pytest.approx(TABLE1_CASE3[name][0], abs=5e-5), name
 
 
 def test_our_columns_are_what_the_study_computes(table):

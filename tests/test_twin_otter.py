@@ -52,7 +52,11 @@ def test_sidpac_weighting_reproduces_published_estimates_and_bounds(reference):
         # Fisher information: its bounds are sqrt(2) times ours. They agree within
         # 0.7 %; the published bounds have two or three digits (0.00055: +-0.9 %).
         assert math.sqrt(2) * result.bound(name) == pytest.approx(bound, rel=0.02), name
-    assert any("finer than 2 pi/T" in w for w in result.warnings)
+    # the zoom grid (0.02 Hz on a 20 s record) is finer than 2 pi/T: the recommended bound
+    # carries the correction for the bins' correlation, sqrt(2 pi/(T d_omega)) ~ 1.58
+    assert "finer than 2 pi/T" in result.bound_method
+    ratio = result.bounds[:result.n_model] / result.crb[:result.n_model]
+    np.testing.assert_allclose(ratio, math.sqrt((2 * math.pi / 20.0) / (2 * math.pi * 0.02)), rtol=0.02)
 
 
 def test_diagonal_weighting_differs_but_stays_close(reference):
