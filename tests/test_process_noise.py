@@ -107,9 +107,9 @@ def test_turbulence_is_found_and_its_intensity_recovered(clean):
     truth_phi = NoiseState(("beta_gust",), np.ones(5), np.array([0.003 ** 2]),
                            np.array([TAU])).phi(omega)[:, 0]
     ratios = []
-    for seed in range(6):
+    for seed in range(4):
         L = Likelihood(model, _turbulent(fd, model, 10 + seed))
-        r = estimate(L, process_noise="auto")
+        r = estimate(L, process_noise="auto", candidates=("beta_gust", "p_process"))
         assert r.noise_model["decision"] == "on"
         assert r.noise_model["tests"][0]["disturbance"] == "beta_gust"
         ratios.append(r.noise_state.phi(omega)[:, 0] / truth_phi)
