@@ -247,7 +247,8 @@ class LateralModel:
         -------
         Y : ``(nw, 5)`` or ``(nb, nw, 5)``
         dY : ``(..., nw, 5, n_free)`` (with ``jacobian``), dY/dtheta
-        dY_ddx : ``(..., nw, 5, 4)`` (with ``jacobian``), dY/dDx (Y is linear in Dx)
+        dY_ddx : ``(..., nw, 5, 4)`` (with ``jacobian`` and ``dx``; else None), dY/dDx
+            (Y is linear in Dx)
         """
         out = self.response_and_disturbances(theta, omega, U, dx, duration=duration,
                                              jacobian=jacobian)

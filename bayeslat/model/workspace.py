@@ -141,7 +141,8 @@ class Solver:
     :meth:`outputs` gives, for input spectra ``U`` ``(nw, n)`` (zero-padded to the
     workspace's inputs) and a boundary term ``dx`` ``(nb, nw, 4)`` or None,
     ``Y = (C + s Cd) X + Cd Dx + D U`` ``(nb, nw, 5)``; with ``jacobian`` also ``dY``
-    ``(nb, nw, 5, npar)`` and the boundary transfer ``dY/dDx`` ``(nb, nw, 5, 4)``.
+    ``(nb, nw, 5, npar)`` and the boundary transfer ``dY/dDx`` ``(nb, nw, 5, 4)`` (None
+    without a boundary term).
     Entry by entry over (batch, frequency) blocks.
     """
 
@@ -181,21 +182,24 @@ class Solver:
         dxd = [s * dX[j] for j in range(4)] if has_cd else None
         xd_all = xd if xd is not None else [s * X[j] if dxl is None else s * X[j] + dxl[j]
                                             for j in range(4)]
-        dY = np.empty((ws.npar,) + shape + (5,), complex)
+        dY = np.empty(shape + (5, ws.npar), complex)
         for i in range(5):
             row = _output_row(C[i], Cd[i] if has_cd else None, None, dX, dxd, None)
             row = row + combine(dC[i], X) + combine(dD[i][:nu], u)
             if any(not _is_zero(e) for e in dCd[i]):
                 row = row + combine(dCd[i], xd_all)
-            dY[..., i] = row
+            dY[..., i, :] = np.broadcast_to(row, (ws.npar,) + shape).transpose(1, 2, 0)
+        if dx is None:
+            return Y, dY, None
         # boundary transfer: unit Dx_k, k on the leading axis
         unit = [np.eye(4)[:, j].astype(complex)[:, None, None] for j in range(4)]
         dXx = lu.solve_rows([-combine(M[i], unit) for i in range(4)])
         dxxd = [s * dXx[j] + unit[j] for j in range(4)] if has_cd else None
-        dYx = np.empty((4,) + shape + (5,), complex)
+        dYx = np.empty(shape + (5, 4), complex)
         for i in range(5):
-            dYx[..., i] = _output_row(C[i], Cd[i] if has_cd else None, None, dXx, dxxd, None)
-        return Y, np.moveaxis(dY, 0, -1), np.moveaxis(dYx, 0, -1)
+            row = _output_row(C[i], Cd[i] if has_cd else None, None, dXx, dxxd, None)
+            dYx[..., i, :] = np.broadcast_to(row, (4,) + shape).transpose(1, 2, 0)
+        return Y, dY, dYx
 
 
 def _output_row(c, cd, d, X, xd, u):
