@@ -73,3 +73,61 @@ def test_prediction_error_refits_the_boundary_terms_of_another_record():
     raw = np.linalg.norm(L.residuals(np.concatenate([model.theta0, L.nuisance0])), axis=0)
     assert np.max(raw / np.linalg.norm(wrong.Z, axis=0)) > 10 * err["mean"]
     assert math.isfinite(err["ay"])
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    from bayeslat.sim.simulate import add_noise
+
+    data = simulate_flight("navion-sweep30", input="paper", case="III", duration=30.0, dt=0.02)
+    return dataclasses.replace(data, outputs=add_noise(data.outputs, 0.05, 2))
+
+
+def test_an_exactly_collinear_pair_is_warned_about_and_gets_pseudo_inverse_bounds(noisy):
+    from bayeslat.inference.mle import equation_error_start, fit
+    from bayeslat.model.pieces import LinearDerivatives
+
+    base = LateralModel("navion-sweep30", "III")
+    model = base.with_pieces(LinearDerivatives.change("Cyb"))     # Cyb twice: collinear
+    L = Likelihood(model, FrequencyData.from_flight(noisy, (0.1, 10.0)))
+    r = fit(L, equation_error_start(L))
+    assert any("near singular" in w for w in r.warnings), r.warnings
+    assert np.all(np.isfinite(r.crb[:L.n_model]))
+
+
+def test_the_equation_error_start_is_clipped_into_the_bounds(noisy):
+    from bayeslat.inference.mle import equation_error_start
+
+    model = LateralModel("navion-sweep30", "III").with_parameters(
+        Cyb={"lower": -0.1, "upper": 0.1}, Clp={"lower": -0.2, "upper": 0.2})
+    L = Likelihood(model, FrequencyData.from_flight(noisy, (0.1, 10.0)))
+    start = equation_error_start(L)
+    lo, hi = model.parameter_set.bounds
+    k = L.n_model
+    assert np.all((start[:k] > lo) & (start[:k] < hi))
+    # the regression itself lands outside (truth Cyb -0.37, Clp -0.45): the clip acted
+    names = list(model.param_names)
+    assert start[names.index("Cyb")] == pytest.approx(-0.099)
+    assert start[names.index("Clp")] == pytest.approx(-0.198)
+
+
+def test_the_profile_polish_reaches_the_profiled_optimum(noisy):
+    """From a start off the optimum, the L-BFGS-B polish of ln det S_hat(theta) moves
+    toward the point the alternating fit ends at (full S) and lowers the profiled
+    objective."""
+    from bayeslat.inference.mle import _profile_polish, equation_error_start, fit
+
+    model = LateralModel("navion-sweep30", "III")
+    L = Likelihood(model, FrequencyData.from_flight(noisy, (0.1, 10.0)), noise="full")
+    r = fit(L, equation_error_start(L))
+    lo = np.concatenate([model.parameter_set.bounds[0], np.full(L.n - L.n_model, -np.inf)])
+    hi = np.concatenate([model.parameter_set.bounds[1], np.full(L.n - L.n_model, np.inf)])
+    start = r.values + 0.5 * r.crb
+    theta, v, J, iterations, ok = _profile_polish(L, start, lo, hi)
+    assert iterations > 0       # (L-BFGS-B may stop on its line search at this tolerance)
+
+    def profiled(th):
+        return np.linalg.slogdet(L.noise_covariance(L.residuals(th)))[1]
+
+    assert profiled(theta) < profiled(start)
+    assert np.linalg.norm((theta - r.values) / r.crb) < 0.8 * np.linalg.norm(0.5 * np.ones(L.n))
