@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,37 +44,40 @@ class ParameterSet:
 
     parameters: tuple[Parameter, ...]
 
-    @property
+    # The vectors below are computed once per set and read-only (a set never changes).
+
+    @cached_property
     def names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.parameters)
 
-    @property
+    @cached_property
     def free_names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.parameters if p.free)
 
-    @property
+    @cached_property
     def free_mask(self) -> np.ndarray:
-        return np.array([p.free for p in self.parameters], dtype=bool)
+        return _frozen(np.array([p.free for p in self.parameters], dtype=bool))
 
-    @property
+    @cached_property
     def values(self) -> np.ndarray:
-        return np.array([p.value for p in self.parameters])
+        return _frozen(np.array([p.value for p in self.parameters]))
 
-    @property
+    @cached_property
     def theta0(self) -> np.ndarray:
         """The free parameters' current values as a vector."""
-        return self.values[self.free_mask]
+        return _frozen(self.values[self.free_mask])
 
-    @property
+    @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         free = [p for p in self.parameters if p.free]
-        return (np.array([p.lower for p in free]), np.array([p.upper for p in free]))
+        return (_frozen(np.array([p.lower for p in free])),
+                _frozen(np.array([p.upper for p in free])))
 
-    @property
+    @cached_property
     def columns(self) -> np.ndarray:
         """Per parameter, its index in the free vector (-1 when fixed)."""
         mask = self.free_mask
-        return np.where(mask, np.cumsum(mask) - 1, -1)
+        return _frozen(np.where(mask, np.cumsum(mask) - 1, -1))
 
     def __getitem__(self, name: str) -> Parameter:
         for p in self.parameters:
@@ -97,3 +101,8 @@ class ParameterSet:
     def as_dict(self, theta: np.ndarray) -> dict[str, float]:
         """One free vector -> {name: value} for all parameters."""
         return dict(zip(self.names, self.full(theta)[0].tolist()))
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a

@@ -151,6 +151,12 @@ class Solver:
         self.lu = BatchLU(ws.A)
         self.entries, self.tangents = ws.output_entries()
         self.has_cd = any(not _is_zero(e) for row in self.entries[1] for e in row)
+        # rows that are a state itself (the known form: identity row of C, nothing in Cd
+        # or D): their output is X_i, with no combination to form
+        C, Cd, D = self.entries
+        self.plain = tuple(
+            ws.C is None and all(_is_zero(e) for e in Cd[i]) and all(_is_zero(e) for e in D[i])
+            for i in range(5))
 
     def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
         ws, lu, M = self.ws, self.lu, self.M
@@ -171,7 +177,8 @@ class Solver:
         shape = (ws.nb, ws.omega.size)
         Y = np.empty(shape + (5,), complex)
         for i in range(5):
-            Y[..., i] = _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u)
+            Y[..., i] = X[i] if self.plain[i] else _output_row(
+                C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u)
         if not jacobian:
             return Y
         dC, dCd, dD = self.tangents
@@ -185,9 +192,9 @@ class Solver:
         dY = np.empty(shape + (5, ws.npar), complex)
         for i in range(5):
             row = _output_row(C[i], Cd[i] if has_cd else None, None, dX, dxd, None)
-            row = row + combine(dC[i], X) + combine(dD[i][:nu], u)
+            row = _plus(_plus(row, combine(dC[i], X)), combine(dD[i][:nu], u))
             if any(not _is_zero(e) for e in dCd[i]):
-                row = row + combine(dCd[i], xd_all)
+                row = _plus(row, combine(dCd[i], xd_all))
             dY[..., i, :] = np.broadcast_to(row, (ws.npar,) + shape).transpose(1, 2, 0)
         if dx is None:
             return Y, dY, None
@@ -206,7 +213,16 @@ def _output_row(c, cd, d, X, xd, u):
     """One output: c . X + cd . xd + d . u (any of cd, d may be None)."""
     total = combine(c, X)
     if cd is not None:
-        total = total + combine(cd, xd)
+        total = _plus(total, combine(cd, xd))
     if d is not None:
-        total = total + combine(d, u)
+        total = _plus(total, combine(d, u))
     return total
+
+
+def _plus(a, b):
+    """a + b where either may be the number 0 (an all-zero row of the known form)."""
+    if _is_zero(b):
+        return a
+    if _is_zero(a):
+        return b
+    return a + b
