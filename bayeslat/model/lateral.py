@@ -157,6 +157,9 @@ class LateralModel:
         self.Q = np.array([k.qbar * k.S / (k.mass * k.U), k.qbar * k.S * k.b / k.Ix,
                            k.qbar * k.S * k.b / k.Iz])
         self._grid_cache = BoundedCache()
+        # fixed by the structure: which pieces act where (read on every evaluation)
+        self._staged = {stage: [(piece, sl) for piece, sl in zip(self.pieces, self._slices)
+                                if piece.stage == stage] for stage in ("aero", "system", "output")}
 
     # ----- new models (a model is never changed in place)
     @property
@@ -274,9 +277,8 @@ class LateralModel:
         out = solver.outputs(U, dx, jacobian)
         Y, dY, dYx = out if jacobian else (out, None, None)
         columns = self.parameter_set.columns
-        for piece, sl in zip(self.pieces, self._slices):
-            if piece.stage == "output":
-                piece.add_output(Y, dY, full[:, sl], columns[sl], omega, duration)
+        for piece, sl in self._staged["output"]:
+            piece.add_output(Y, dY, full[:, sl], columns[sl], omega, duration)
         G = dG = None
         if disturbances:
             nd = len(disturbances)
@@ -334,7 +336,7 @@ class LateralModel:
         """
         if omega.ndim != 1:
             raise ModelError("omega must be a one-dimensional array of frequencies in rad/s")
-        unknown = [d for d in disturbances if d not in DISTURBANCES]
+        unknown = [d for d in disturbances if d not in DISTURBANCES] if disturbances else ()
         if unknown:
             raise ModelError(f"unknown disturbance(s) {unknown}; expected some of "
                              f"{', '.join(DISTURBANCES)}")
@@ -342,10 +344,8 @@ class LateralModel:
         columns = self.parameter_set.columns
         ws = Workspace(omega, full.shape[0], int(self.parameter_set.free_mask.sum()), jacobian,
                        n_inputs=2 + len(disturbances))
-        staged = list(zip(self.pieces, self._slices))
-        for piece, sl in staged:
-            if piece.stage == "aero":
-                piece.apply(ws, full[:, sl], columns[sl], self)
+        for piece, sl in self._staged["aero"]:
+            piece.apply(ws, full[:, sl], columns[sl], self)
         for k, name in enumerate(disturbances):
             col = 2 + k
             state, kind = name.split("_")
@@ -357,11 +357,10 @@ class LateralModel:
             else:
                 ws.Cu[:, :, row_or_col, col] = 1.0 / self.Q[row_or_col]
         self._rigid_body(ws, disturbances)
-        if any(piece.stage == "system" for piece in self.pieces):
+        if self._staged["system"]:
             ws.dense_outputs()          # system pieces change C, Cd, D entry by entry
-        for piece, sl in staged:
-            if piece.stage == "system":
-                piece.apply(ws, full[:, sl], columns[sl], self)
+        for piece, sl in self._staged["system"]:
+            piece.apply(ws, full[:, sl], columns[sl], self)
         return ws, full
 
     def _grid_matrix(self, omega: np.ndarray) -> np.ndarray:
