@@ -20,12 +20,15 @@ STORED = json.loads((REFERENCE / "fits.json").read_text())
 PROBLEMS = problems()
 
 
-@pytest.mark.parametrize("name", sorted(STORED))
-def test_loglike_and_gradient_at_stored_parameters(name):
+def _problem(name):
     if name not in PROBLEMS:
         pytest.skip(f"{name}: its data are not available here")
-    ref = STORED[name]
-    L, _ = PROBLEMS[name]
+    return STORED[name], PROBLEMS[name]
+
+
+@pytest.mark.parametrize("name", sorted(STORED))
+def test_loglike_and_gradient_at_stored_parameters(name):
+    ref, (L, _) = _problem(name)
     assert list(L.names) == ref["names"]
     theta = np.array(ref["theta"])
     S = np.array(ref["S_real"]) + 1j * np.array(ref["S_imag"])
@@ -41,10 +44,7 @@ def test_loglike_and_gradient_at_stored_parameters(name):
 
 @pytest.mark.parametrize("name", sorted(STORED))
 def test_refit_reaches_stored_estimates(name):
-    if name not in PROBLEMS:
-        pytest.skip(f"{name}: its data are not available here")
-    ref = STORED[name]
-    _, run_fit = PROBLEMS[name]
+    ref, (_, run_fit) = _problem(name)
     result = run_fit()
     crb = np.array([np.nan if c is None else c for c in ref["crb"]])
     theta = np.array(ref["theta"])

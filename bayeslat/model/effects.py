@@ -97,6 +97,24 @@ def _shift(t: np.ndarray, x: np.ndarray, tau: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- delays
+def _delay(ws, names, axis: int, index: int, values, columns) -> None:
+    """Multiply row (axis -2) or column (axis -1) ``index`` of the named matrices by
+    e^{-j w tau}, tau = values[:, 0], with the tangents (product rule)."""
+    phase = np.exp(-1j * ws.omega[None, :] * values[:, :1])        # (nb, nw)
+    for name in names:
+        mat, dmat = getattr(ws, name), getattr(ws, "d" + name)
+        sel = [slice(None)] * mat.ndim
+        sel[axis] = index
+        sel = tuple(sel)
+        mat[sel] *= phase[:, :, None]
+        if ws.jacobian:
+            dsel = (slice(None),) * 2 + sel[1:]      # (nb, npar, nw, rows, cols)
+            dmat[dsel] *= phase[:, None, :, None]
+            if columns[0] >= 0:
+                dmat[(slice(None), columns[0]) + sel[1:]] += \
+                    -1j * ws.omega[None, :, None] * mat[sel]
+
+
 class SensorDelay(Piece):
     """Output channel delayed by tau: Y_i -> e^{-j w tau} Y_i (row i of C, Cd and D)."""
 
@@ -112,15 +130,7 @@ class SensorDelay(Piece):
                                         f"delay of the {output} channel"),)
 
     def apply(self, ws, values, columns, model):
-        i = self.index
-        phase = np.exp(-1j * ws.omega[None, :] * values[:, :1])        # (nb, nw)
-        for name in ("C", "Cd", "D"):
-            mat, dmat = getattr(ws, name), getattr(ws, "d" + name)
-            mat[:, :, i, :] *= phase[:, :, None]
-            if ws.jacobian:
-                dmat[:, :, :, i, :] *= phase[:, None, :, None]
-                if columns[0] >= 0:
-                    dmat[:, columns[0], :, i, :] += -1j * ws.omega[None, :, None] * mat[:, :, i, :]
+        _delay(ws, ("C", "Cd", "D"), -2, self.index, values, columns)
 
     def after_simulation(self, y, t, values, constants):
         y[:, self.index] = _shift(t, y[:, self.index], values[0])
@@ -141,15 +151,7 @@ class InputDelay(Piece):
                                         f"delay of the {input_name} input"),)
 
     def apply(self, ws, values, columns, model):
-        j = self.index
-        phase = np.exp(-1j * ws.omega[None, :] * values[:, :1])
-        for name in ("B", "D"):
-            mat, dmat = getattr(ws, name), getattr(ws, "d" + name)
-            mat[:, :, :, j] *= phase[:, :, None]
-            if ws.jacobian:
-                dmat[:, :, :, :, j] *= phase[:, None, :, None]
-                if columns[0] >= 0:
-                    dmat[:, columns[0], :, :, j] += -1j * ws.omega[None, :, None] * mat[:, :, :, j]
+        _delay(ws, ("B", "D"), -1, self.index, values, columns)
 
     def prepare_simulation(self, setup, values):
         setup.inputs[:, self.index] = _shift(setup.t, setup.inputs[:, self.index], values[0])
