@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -258,15 +258,31 @@ class Sample:
         return trace_figure(self.result, names=names, fig=fig)
 
 
-def diagnose(data: str | Path | FlightData, aircraft=None, model: str = "III", *,
+def diagnose(data: str | Path | FlightData | Sequence[str | Path | FlightData],
+             aircraft=None, model: str = "III", *,
              validate: str | Path | FlightData | None = None, settings=None,
              **options) -> "Diagnosis":
-    """The residual-diagnosis loop on one maneuver, as ``bayeslat diagnose`` runs it;
-    ``validate`` a second maneuver for the prediction error; ``settings`` a
+    """The residual-diagnosis loop, as ``bayeslat diagnose`` runs it: on one maneuver, or
+    on the joint likelihood of several (a list; each effect found then checked on each
+    maneuver alone, ``Diagnosis.consistency``); ``validate`` a second maneuver for the
+    prediction error (one maneuver only); ``settings`` a
     :class:`~bayeslat.loop.loop.LoopSettings` (noise form and process noise from
     ``options`` unless given)."""
     from bayeslat.loop.loop import LoopSettings, diagnose as run_loop  # the loop's stack
 
+    if isinstance(data, (list, tuple)):
+        from bayeslat.loop.maneuvers import diagnose_maneuvers
+
+        if validate is not None:
+            raise ModelError("validate is offered with one maneuver; several are fitted "
+                             "together and each effect found is checked on each")
+        setups = [prepare(d, aircraft, model, **options) for d in data]
+        if settings is None:
+            settings = LoopSettings(noise=setups[0].noise,
+                                    process_noise=setups[0].process_noise)
+        result, report = diagnose_maneuvers(
+            [(s.model, s.frequency_data, s.flight) for s in setups], settings)
+        return Diagnosis(result, None, report)
     setup = prepare(data, aircraft, model, **options)
     second = None
     if validate is not None:
@@ -282,10 +298,13 @@ def diagnose(data: str | Path | FlightData, aircraft=None, model: str = "III", *
 
 @dataclass(frozen=True, eq=False)
 class Diagnosis:
-    """What the diagnosis loop found (``result``: LoopResult) on a prepared maneuver."""
+    """What the diagnosis loop found (``result``: LoopResult) on a prepared maneuver
+    (``setup``; None for several), and for several maneuvers each effect's check on each
+    (``consistency``, :func:`bayeslat.loop.maneuvers.diagnose_maneuvers`)."""
 
     result: object
     setup: Setup | None = None
+    consistency: dict | None = None
 
     @property
     def verdict(self) -> str:
@@ -293,7 +312,10 @@ class Diagnosis:
 
     def to_json(self) -> dict:
         """The LOOP.json document."""
-        return self.result.to_json()
+        doc = self.result.to_json()
+        if self.consistency is not None:
+            doc["consistency"] = self.consistency
+        return doc
 
     def summary(self) -> str:
         """The verdict, the effects added, the history and the final fit's table."""

@@ -265,31 +265,51 @@ def _cmd_diagnose(args) -> int:
 
 
 def _diagnose_maneuvers(args, segments) -> int:
-    """``diagnose`` of several maneuvers: the loop on each, every effect found checked on
-    all (:mod:`bayeslat.loop.maneuvers`); LOOP.json holds each maneuver's loop document
-    and the cross-maneuver ``consistency``."""
-    from bayeslat.loop.loop import LoopSettings
+    """``diagnose`` of several maneuvers: the loop on their joint likelihood, each effect
+    found checked on each maneuver alone (:mod:`bayeslat.loop.maneuvers`); LOOP.json is
+    the loop's document with ``segments`` and the cross-maneuver ``consistency``."""
+    from bayeslat.loop.loop import LoopSettings, hints_from_check
     from bayeslat.loop.maneuvers import diagnose_maneuvers
+    from bayeslat.loop.report import summary_line
 
     if args.validate is not None or args.figure is not None:
         raise BayeslatError(f"diagnose of {len(segments)} maneuvers takes no --validate or "
-                            "--figure: each maneuver is checked against the others instead")
+                            "--figure: each effect found is checked on each maneuver instead")
     spectra = [_segment_spectra(args, *segment) for segment in segments]
+    forms = dict.fromkeys(form for _, _, form in spectra)
+    if len(forms) > 1:
+        raise BayeslatError(
+            "the maneuvers' file types give different noise forms ("
+            + ", ".join(f"{form} for {path.name}" for (_, _, form), (_, _, path)
+                        in zip(spectra, segments)) + "): give --noise to fit them with one")
     noise = spectra[0][2]
-    settings = LoopSettings(noise=noise, process_noise=_process_noise_mode(args, noise))
-    results, report = diagnose_maneuvers(
-        [(model, fdata, record) for (model, fdata, _), (record, _, _) in zip(spectra, segments)],
+    records = [record for record, _, _ in segments]
+    checked = _check_before_fit(args, records, [model.aircraft for model, _, _ in spectra])
+    hints = {} if checked is None else hints_from_check(checked)
+    settings = LoopSettings(noise=noise, process_noise=_process_noise_mode(args, noise),
+                            hints=tuple(hints))
+    result, report = diagnose_maneuvers(
+        [(model, fdata, record) for (model, fdata, _), record in zip(spectra, records)],
         settings)
-    maneuvers = [{"label": label, "source": str(fdata.source), **result.to_json()}
-                 for label, (_, fdata, _), result in zip(report["labels"], spectra, results)]
-    _json_dump({"maneuvers": maneuvers, "consistency": report}, args.output, args.force)
-    lines = [f"{name}: " + ("consistent" if entry["consistent"] else "NOT consistent"
-                            if entry["consistent"] is False else "not testable")
+    doc = result.to_json()
+    doc["segments"] = [{"label": label, "source": str(fdata.source)}
+                       for label, (_, fdata, _) in zip(report["labels"], spectra)]
+    doc["consistency"] = report
+    doc["data_check"] = None if checked is None else {
+        "channels": checked.as_dict()["channels"], "hints": hints}
+    _json_dump(doc, args.output, args.force)
+    added = ", ".join(a["effect"] for a in doc["added"]) or "nothing"
+    lines = [f"{name} " + ("consistent" if entry["consistent"] else "NOT consistent"
+                           if entry["consistent"] is False else "not testable")
              + " across maneuvers" for name, entry in report["effects"].items()]
-    print(f"wrote {args.output}: {len(results)} maneuvers; "
-          + ("; ".join(lines) or "no effect added on any maneuver"), file=sys.stderr)
-    converged = all(r.before.result.converged and r.after.result.converged for r in results)
-    return 0 if converged else NOT_CONVERGED
+    print(f"wrote {args.output}: {len(segments)} maneuvers fitted jointly; added {added}; "
+          f"{summary_line(doc)}" + (f"; {'; '.join(lines)}" if lines else ""),
+          file=sys.stderr)
+    if not (result.before.result.converged and result.after.result.converged):
+        print("warning: a fit of the loop did not converge (see 'converged' and 'warnings' "
+              f"in {args.output})", file=sys.stderr)
+        return NOT_CONVERGED
+    return 0
 
 
 def _check_before_fit(args, data, aircraft):

@@ -136,8 +136,24 @@ def test_joint_refuses_segments_with_other_free_parameters(two):
     other = Likelihood(LateralModel(AIRPLANE, "III", fixed=("Cyp",)), La.data)
     with pytest.raises(ModelError, match="free parameters"):
         JointLikelihood([La, other])
-    with pytest.raises(ModelError, match="natural grids"):
-        JointLikelihood([La, Likelihood(La.model, FrequencyData.from_flight(b, step=0.1))])
+
+
+def test_on_a_zoom_grid_the_joint_bounds_carry_each_segments_bin_correlation(two):
+    # a maneuver twice on a 0.1 rad/s grid (finer than 2 pi/T = 0.21 rad/s): its score and
+    # its sandwich's A and B double, so the shared parameters' corrected covariance halves:
+    # the joint bound is the maneuver's own corrected bound / sqrt 2, and above the bound
+    # the bins' independence would give
+    a, *_ = two
+    zoom = Likelihood(LateralModel(AIRPLANE, "III"), FrequencyData.from_flight(a, step=0.1))
+    for mode in ("off", "on"):
+        one = estimate(zoom, process_noise=mode)
+        joint = JointLikelihood([zoom, zoom])
+        both = estimate(joint, process_noise=mode)
+        n = zoom.n_model
+        assert "corrected for the correlation of bins" in both.bound_method
+        np.testing.assert_allclose(both.values[:n], one.values[:n], rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(both.bounds[:n], one.bounds[:n] / math.sqrt(2), rtol=1e-5)
+        assert np.all(both.bounds[:n] > 1.05 * both.crb[:n])
 
 
 # ----- time gaps: one record split into segments

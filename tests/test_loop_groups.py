@@ -61,7 +61,7 @@ def test_vane_and_accelerometer_are_equivalent_exactly_when_every_side_force_der
     for fixed, equivalent in (((), True), (None, False)):    # None: the file's (Cyr held)
         model = LateralModel(AC, "III", fixed=fixed)
         state, sel = Selection(model, data, "diagonal", 0.01).with_noise_model("off")
-        vane, accel = (effect_tangent(state, make_effect(n, AC), data, "diagonal")
+        vane, accel = (effect_tangent(state, make_effect(n, AC))
                        for n in (VANE, ACCEL))
         angle = largest_angle(vane, accel)
         assert (angle < EQUIVALENT_ANGLE) == equivalent, (fixed, angle)

@@ -130,12 +130,11 @@ def fit_noise_model(likelihood: Likelihood, channels, start: np.ndarray,
         return white
     if state is not None and state.channels == channels:
         # from ``start`` (the estimates of a fit with this noise model), not from the
-        # white fit's, which turbulence biases
-        P = ProcessNoiseLikelihood(L, channels)
-        psi0 = P.pack(np.asarray(start, float), NoiseState(channels, state.R,
-                                                          state.sigma2.copy(),
-                                                          state.tau.copy()))
-        psi0[P.n + 5:P.n + 5 + P.nc] = np.maximum(psi0[P.n + 5:P.n + 5 + P.nc], 0.0)
+        # white fit's, which turbulence biases; a level fitted negative starts at zero
+        P = noise_likelihood(L, channels)
+        psi0 = P.pack(np.asarray(start, float), state)
+        levels = [level for level, _ in P.level_tau_pairs()]
+        psi0[levels] = np.maximum(psi0[levels], 0.0)
         lower, upper = P.bounds()
         psi, ll, F, converged, iterations = P.fit(psi0, lower, upper)
     else:
@@ -148,22 +147,40 @@ def fit_noise_model(likelihood: Likelihood, channels, start: np.ndarray,
 
 def residual_spectra(likelihood: Likelihood, result: FitResult) -> np.ndarray:
     """The residual spectral covariance S_k (m, 5, 5) of a fit: its noise covariance at
-    every frequency, or R + T sum_c Phi_c g g^H with its noise model's disturbances."""
+    every frequency, or R + T sum_c Phi_c g g^H with its noise model's disturbances.
+
+    Of a :class:`~bayeslat.inference.joint.JointLikelihood`: (m, 5 N, 5 N), each
+    segment's S_k in its diagonal block on the rows of its frequencies, and on the
+    zero-padded rows beyond them its measurement noise (those rows' residuals and
+    sensitivities are zero, so they add nothing to a statistic weighted by S_k^-1)."""
     state = result.noise_state
     m = likelihood.data.m
     if state is None or not state.channels:
-        return np.broadcast_to(result.noise_covariance, (m, 5, 5))
+        return np.broadcast_to(result.noise_covariance, (m,) + result.noise_covariance.shape)
+    if isinstance(likelihood, JointLikelihood):
+        S = np.zeros((m,) + result.noise_covariance.shape, complex)
+        for s, (seg, own) in enumerate(zip(likelihood.segments, state.segments)):
+            block = slice(5 * s, 5 * s + 5)
+            theta_s = likelihood.segment_theta(result.values, s)
+            S[:, block, block] = np.diag(own.R)
+            S[:seg.data.m, block, block] = _own_spectra(seg, theta_s, own)
+        return S
+    return _own_spectra(likelihood, result.values, state)
+
+
+def _own_spectra(likelihood: Likelihood, theta: np.ndarray, state: NoiseState) -> np.ndarray:
     P = ProcessNoiseLikelihood(likelihood, state.channels)
-    _, _, G, _ = P._spectra(result.values, False)
+    _, _, G, _ = P._spectra(theta, False)
     return P.covariance(G, state)
 
 
 def per_frequency_loglike(likelihood: Likelihood, result: FitResult) -> np.ndarray:
-    """ln p_k (m,) of a fit at its own estimates and noise model."""
+    """ln p_k (m,) of a fit at its own estimates and noise model (of a joint likelihood:
+    every segment's frequencies, concatenated)."""
     state = result.noise_state
     if state is None or not state.channels:
         return likelihood.per_frequency_loglike(result.values, result.noise_covariance)
-    P = ProcessNoiseLikelihood(likelihood, state.channels)
+    P = noise_likelihood(likelihood, state.channels)
     return P.per_frequency_loglike(P.pack(result.values, state))
 
 
@@ -229,7 +246,9 @@ def _result(L: Likelihood, white: FitResult, best, decision: dict) -> FitResult:
     sd_all[~informative] = np.nan
     cov = cov_all[:n, :n]
     _, _, S, J = P.score_and_information(psi)[1:]
-    cov_bound, method = grid_corrected(cov_all[:n, :n], J, S, L.data,
+    blocks = (L.segment_blocks(J, S) if isinstance(L, JointLikelihood)
+              else L.grid_blocks(J, S))
+    cov_bound, method = grid_corrected(cov_all[:n, :n], blocks,
                                        "process-noise Cramer-Rao bound (joint with the noise "
                                        "model)")
     bound = np.sqrt(np.clip(np.diag(cov_bound), 0, None))

@@ -48,27 +48,35 @@ def score_covariance(J: np.ndarray, S: np.ndarray, omega: np.ndarray,
     return A, B
 
 
-def sandwich_covariance(J: np.ndarray, S: np.ndarray, omega: np.ndarray, duration: float,
-                        informative: np.ndarray | None = None) -> np.ndarray:
+def sandwich_covariance(blocks, informative: np.ndarray | None = None) -> np.ndarray:
     """A^-1 B A^-1 (P, P) of the module docstring; NaN rows/columns where ``informative``
-    (P,) is False (parameters without information)."""
-    P = J.shape[-1]
+    (P,) is False (parameters without information). ``blocks`` are (J, S, omega,
+    duration) of independent records (the maneuvers of a joint fit: their A and B add),
+    J (m, n_out, P) in the columns of the whole parameter vector."""
+    blocks = list(blocks)
+    P = blocks[0][0].shape[-1]
     keep = np.ones(P, bool) if informative is None else np.asarray(informative, bool)
     out = np.full((P, P), np.nan)
     if keep.any():
-        A, B = score_covariance(J[..., keep], S, omega, duration)
+        A = B = 0.0
+        for J, S, omega, duration in blocks:
+            A_s, B_s = score_covariance(J[..., keep], S, omega, duration)
+            A, B = A + A_s, B + B_s
         Ainv = np.linalg.pinv(A)
         out[np.ix_(keep, keep)] = Ainv @ B @ Ainv
     return out
 
 
-def independent_covariance(J: np.ndarray, S: np.ndarray, informative=None) -> np.ndarray:
-    """A^-1, the covariance the bins' independence would give (NaN where not informative)."""
-    P = J.shape[-1]
+def independent_covariance(blocks, informative=None) -> np.ndarray:
+    """A^-1, the covariance the bins' independence would give (NaN where not informative);
+    ``blocks`` (J, S, ...) as :func:`sandwich_covariance` takes them."""
+    blocks = list(blocks)
+    P = blocks[0][0].shape[-1]
     keep = np.ones(P, bool) if informative is None else np.asarray(informative, bool)
     out = np.full((P, P), np.nan)
     if keep.any():
-        Jk = J[..., keep]
-        A = 2 * np.real(np.einsum("kip,kij,kjq->pq", Jk.conj(), np.linalg.inv(S), Jk))
+        A = sum(2 * np.real(np.einsum("kip,kij,kjq->pq", J[..., keep].conj(),
+                                      np.linalg.inv(S), J[..., keep]))
+                for J, S, *_ in blocks)
         out[np.ix_(keep, keep)] = np.linalg.pinv(A)
     return out

@@ -21,9 +21,9 @@ segments side by side: residuals ``(m, 5 N)`` with m the most frequencies of any
 ``(m, 5 N, n)`` block-structured (the shared columns in every block, a segment's
 nuisance columns in its own) and a block-diagonal noise covariance ``(5 N, 5 N)``; the
 fit's cost, information and score are then exactly the sums over the segments.
-Zero-padded rows add nothing to any of them. The joint fit needs every segment on its
-natural grid 2 pi k/T_s (no zoom grid: the bins' correlation there is corrected per
-record, which the side-by-side layout does not carry).
+Zero-padded rows add nothing to any of them. A segment on a zoom grid (finer than
+2 pi/T_s) has its bins' correlation corrected in the bounds per segment
+(:meth:`JointLikelihood.grid_blocks`: the sandwich's A and B of independent records add).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class JointData:
     """What a fit reads of the joint likelihood's data: the segments' output spectra side by
     side ``Z`` (m, 5 N), zero-padded to the longest (its mean power per column, the
     regularising floor of the noise, is that of the segment's own rows times m_s/m), and
-    the grid, natural in every segment."""
+    whether the grid is natural in every segment."""
 
     Z: np.ndarray
     natural: bool = True
@@ -78,11 +78,6 @@ class JointLikelihood(ParameterVector):
                     f"{', '.join(seg.model.param_names)}; expected those of "
                     f"{first.data.source}: {', '.join(first.model.param_names)} (the same "
                     "model case, effects and fixed derivatives in every airplane file)")
-            if not seg.data.natural:
-                raise ModelError(f"segment {label} ({seg.data.source}) is on a uniform "
-                                 f"{seg.data.settings.get('step_rad_s')} rad/s grid; several "
-                                 "maneuvers are fitted on their natural grids 2 pi k/T only "
-                                 "(no --step)")
         self.segments, self.labels = segments, labels
         #: the first segment's model: the shared parameters' order, bounds and start
         self.model = first.model
@@ -98,7 +93,7 @@ class JointLikelihood(ParameterVector):
         Z = np.zeros((m, 5 * len(segments)), complex)
         for s, seg in enumerate(segments):
             Z[:seg.data.m, 5 * s:5 * s + 5] = seg.data.Z
-        self.data = JointData(Z)
+        self.data = JointData(Z, all(seg.data.natural for seg in segments))
         self.output_names = tuple(f"{label}.{o}" for label in labels for o in OUTPUT_NAMES)
 
     # ----- parameter bookkeeping (names, theta0, n: :class:`ParameterVector`)
@@ -183,6 +178,23 @@ class JointLikelihood(ParameterVector):
     def boundary(self) -> str:
         return ", ".join(dict.fromkeys(seg.boundary for seg in self.segments))
 
+    def grid_blocks(self, J: np.ndarray, S: np.ndarray) -> list:
+        """Each segment's (J_s, S_s, data_s) cut from the side-by-side sensitivities
+        (m, 5 N, n) and spectra (m, 5 N, 5 N): its rows and its five outputs, J_s in the
+        joint vector's columns (:func:`bayeslat.inference.mle.grid_corrected`)."""
+        return [(J[:ms, 5 * s:5 * s + 5], S[:ms, 5 * s:5 * s + 5, 5 * s:5 * s + 5], seg.data)
+                for s, (ms, seg) in enumerate(zip(self._m, self.segments))]
+
+    def segment_blocks(self, jacobians, spectra) -> list:
+        """(J_s, S_s, data_s) of each segment from its own sensitivities (m_s, 5, n_s) in
+        its own columns and spectra, J_s placed in the joint vector's columns."""
+        out = []
+        for s, (Js, Ss, seg) in enumerate(zip(jacobians, spectra, self.segments)):
+            J = np.zeros(Js.shape[:2] + (self.n,), complex)
+            J[..., self.segment_columns(s)] = Js[..., :len(self.segment_columns(s))]
+            out.append((J, Ss, seg.data))
+        return out
+
     @property
     def n_frequencies(self) -> int:
         """The frequencies of all segments (the entries of :meth:`per_frequency_loglike`)."""
@@ -211,10 +223,18 @@ def fit_joint(joint: JointLikelihood, start: np.ndarray | None = None, **fit_opt
         raise ModelError("coloured-residual bounds are not offered for fits of several "
                          "maneuvers (the residual correlation across frequencies is per "
                          "segment)")
-    if start is None:
-        start = joint.theta0.copy()
-        start[:joint.n_model] = equation_error_values(joint.segments)
-    return fit(joint, start, **fit_options)
+    return fit(joint, equation_error_start_of(joint) if start is None else start,
+               **fit_options)
+
+
+def equation_error_start_of(likelihood) -> np.ndarray:
+    """The equation-error start (:func:`bayeslat.inference.mle.equation_error_start`) of
+    one segment's likelihood or of a joint one (the segments' equations stacked)."""
+    segments = (likelihood.segments if isinstance(likelihood, JointLikelihood)
+                else (likelihood,))
+    theta = likelihood.theta0.copy()
+    theta[:likelihood.n_model] = equation_error_values(segments)
+    return theta
 
 
 def estimate_segments(segments: Sequence[Likelihood], **fit_options

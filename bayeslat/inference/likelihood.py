@@ -237,6 +237,11 @@ class Likelihood(ParameterVector):
         """The frequencies of the data (the entries of :meth:`per_frequency_loglike`)."""
         return self.data.m
 
+    def grid_blocks(self, J: np.ndarray, S: np.ndarray) -> list:
+        """[(J, S, data)]: the record's sensitivities (m, 5, n) and spectra (m, 5, 5) with
+        its grid, as :func:`bayeslat.inference.mle.grid_corrected` takes them."""
+        return [(J, S, self.data)]
+
     def stacked_spectra(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """omega (m,), output spectra Z (m, 5) and input spectra U (m, 3) of the data (as
         :meth:`bayeslat.inference.joint.JointLikelihood.stacked_spectra` gives several

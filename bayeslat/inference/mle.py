@@ -187,8 +187,9 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         cov_c = _coloured_covariance(J, v, Sinv, cov, max_lag)
         crb_col = np.sqrt(np.clip(np.diag(cov_c), 0, None))
         crb_col[~np.isfinite(crb)] = np.nan
-    recommended_cov, method = grid_corrected(cov, J, np.broadcast_to(S, (L.data.m,) + S.shape),
-                                             L.data, "Cramer-Rao bound (white noise)")
+    recommended_cov, method = grid_corrected(
+        cov, L.grid_blocks(J, np.broadcast_to(S, (L.data.m,) + S.shape)),
+        "Cramer-Rao bound (white noise)")
     recommended = np.sqrt(np.clip(np.diag(recommended_cov), 0, None))
     recommended[~np.isfinite(crb)] = np.nan
     at_bound = [n for n, x, a, b in zip(L.names, theta, lo, hi) if x <= a or x >= b]
@@ -207,24 +208,27 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         information={"fisher": F, "curvature": F, "recommended_covariance": recommended_cov})
 
 
-def grid_corrected(cov: np.ndarray, J: np.ndarray, S: np.ndarray, data,
-                   method: str) -> tuple[np.ndarray, str]:
+def grid_corrected(cov: np.ndarray, blocks, method: str) -> tuple[np.ndarray, str]:
     """``cov`` (the covariance the bins' independence gives) corrected for the grid's bin
     correlation by the sandwich factors (unchanged on the natural grid), and the sentence
-    that says how it was formed."""
-    if data.natural:
-        return cov, method + ", natural grid 2 pi k/T (bins independent)"
-    spacing = np.min(np.diff(data.omega)) if data.m > 1 else np.inf
-    natural = 2 * math.pi / data.duration
-    if spacing >= 0.99 * natural:
+    that says how it was formed. ``blocks``: (J, S, data) of each record (one, or each
+    maneuver of a joint fit: ``grid_blocks`` of the likelihood), J in the columns of
+    ``cov``."""
+    zoomed = [(np.min(np.diff(data.omega)), 2 * math.pi / data.duration)
+              for _, _, data in blocks
+              if not data.natural and data.m > 1
+              and np.min(np.diff(data.omega)) < 0.99 * 2 * math.pi / data.duration]
+    if not zoomed:
         return cov, method + ", natural grid 2 pi k/T (bins independent)"
     informative = np.isfinite(np.diag(cov))
-    sandwich = sandwich_covariance(J, S, data.omega, data.duration, informative)
-    plain = independent_covariance(J, S, informative)
+    grids = [(J, S, data.omega, data.duration) for J, S, data in blocks]
+    sandwich = sandwich_covariance(grids, informative)
+    plain = independent_covariance(grids, informative)
     with np.errstate(invalid="ignore", divide="ignore"):
         factors = np.sqrt(np.clip(np.diag(sandwich), 0, None) / np.diag(plain))
     factors = np.where(np.isfinite(factors), factors, 1.0)
     corrected = cov * np.outer(factors, factors)
+    spacing, natural = min(zoomed)
     return corrected, (
         method + f", corrected for the correlation of bins on the {spacing:.4g} rad/s grid "
         f"(finer than 2 pi/T = {natural:.4g} rad/s; sandwich factors "

@@ -23,7 +23,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import subspace_angles
 
-from bayeslat.data.frequency import FrequencyData
 from bayeslat.loop.selection import (Candidate, FitState, effect_estimate, finite_or_none,
                                      null_sensitivities)
 from bayeslat.model.effects import SENSOR_KEYS
@@ -36,11 +35,10 @@ EQUIVALENT_ANGLE = 1e-6
 _RANK_TOL = 1e-10
 
 
-def effect_tangent(state: FitState, effect: Piece, data: FrequencyData, noise: str
-                   ) -> np.ndarray:
+def effect_tangent(state: FitState, effect: Piece) -> np.ndarray:
     """The effect's whitened sensitivities at ``state`` with the model's own parameters'
     projected out: (2 m n_out, k) real, k the effect's parameters (module docstring)."""
-    _, _, J, own = null_sensitivities(state, effect, data, noise)
+    _, _, J, own = null_sensitivities(state, effect)
     W = np.linalg.solve(np.linalg.cholesky(state.spectra), J)
     X = np.concatenate([W.real, W.imag], axis=0).reshape(-1, J.shape[2])
     rest = [i for i in range(X.shape[1]) if i not in own]

@@ -13,12 +13,16 @@ time domains (replayed with initial state and biases fitted, :mod:`bayeslat.loop
 parameter shifts with bounds, the prediction error on a second maneuver
 (:mod:`bayeslat.loop.validation`), the verdict, and where unexplained structure remains
 (in frequency and in time) (:class:`~bayeslat.loop.report.LoopResult`).
+
+Given several maneuvers, every fit, score, equivalence and likelihood ratio of the run is
+of their joint likelihood, and each maneuver's residual is analysed on its own
+(:mod:`bayeslat.loop.segments`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 from scipy import stats
 
@@ -28,7 +32,8 @@ from bayeslat.data.frequency import FrequencyData
 from bayeslat.loop.groups import effect_tangent, equivalence_classes, member_report, separation
 from bayeslat.loop.replay import fit_of_state
 from bayeslat.loop.report import LoopResult
-from bayeslat.loop.residual_tests import ResidualAnalysis, analyse_residuals
+from bayeslat.loop.residual_tests import ResidualAnalysis
+from bayeslat.loop.segments import analyse, segment_states
 from bayeslat.loop.selection import (Candidate, FitState, Selection, coloured_ratio,
                                      effect_estimate, finite_or_none, vuong_statistic)
 from bayeslat.loop.validation import on_the_same_grid, validation_report
@@ -71,35 +76,56 @@ class LoopSettings:
                 object.__setattr__(self, name, tuple(value))
 
 
-def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = LoopSettings(),
-             *, flight: FlightData | None = None, validate: FlightData | None = None,
-             validate_aircraft=None) -> LoopResult:
-    """Residual -> effect -> refit -> before/after, on one maneuver (module docstring).
+def diagnose(model: LateralModel | Sequence[LateralModel],
+             data: FrequencyData | Sequence[FrequencyData],
+             settings: LoopSettings = LoopSettings(), *,
+             flight: FlightData | Sequence[FlightData] | None = None,
+             validate: FlightData | None = None, validate_aircraft=None,
+             labels: Sequence[str] | None = None) -> LoopResult:
+    """Residual -> effect -> refit -> before/after, on one maneuver or several (module
+    docstring).
 
     Parameters
     ----------
-    model : LateralModel
-        The base model (its case, a_y form, held-fixed derivatives...).
-    data : FrequencyData
-        The maneuver to analyse, transformed (:meth:`FrequencyData.from_flight`).
+    model : LateralModel, or a sequence of them
+        The base model (its case, a_y form, held-fixed derivatives...); one per maneuver
+        (each at its own flight condition, with the same free parameters) for several.
+    data : FrequencyData, or a sequence of them
+        The maneuver(s) to analyse, transformed (:meth:`FrequencyData.from_flight`); the
+        effects' pieces are made for the first maneuver's airplane.
     settings : LoopSettings
         How to search (noise form, candidates, alpha, refits per step, effects at most).
-    flight : FlightData, optional
-        The record ``data`` was transformed from. Given, the fits are also replayed in the
-        time domain: residual RMS on this record, and prediction error on ``validate``.
+    flight : FlightData, or a sequence of them, optional
+        The record(s) ``data`` was transformed from. Given, the fits are also replayed in
+        the time domain: residual RMS on this record, and prediction error on ``validate``.
     validate : FlightData, optional
         A second maneuver: its prediction error before and after is reported, on the
-        band, grid and transform of ``data``.
+        band, grid and transform of ``data`` (one maneuver only).
     validate_aircraft : Aircraft or str, optional
         The airplane at the second maneuver's flight condition (default: the same).
+    labels : sequence of str, optional
+        The maneuvers' labels (default s1, s2, ...).
     """
-    if flight is not None and float(flight.t[-1] - flight.t[0]) != data.duration:
-        raise DataError(f"{flight.source}: the flight record lasts "
-                        f"{float(flight.t[-1] - flight.t[0]):g} s but the frequency data "
-                        f"{data.source} were transformed from {data.duration:g} s")
+    models, datas = _as_list(model), _as_list(data)
+    flights = [None] * len(datas) if flight is None else _as_list(flight)
+    if not len(models) == len(datas) == len(flights):
+        raise DataError(f"{len(models)} models, {len(datas)} frequency data and "
+                        f"{len(flights)} flight records: expected one of each per maneuver")
+    if validate is not None and len(datas) > 1:
+        raise DataError("a second maneuver for validation is offered with one analysed "
+                        "maneuver only (several are fitted together)")
+    for rec, fd in zip(flights, datas):
+        if rec is not None and float(rec.t[-1] - rec.t[0]) != fd.duration:
+            raise DataError(f"{rec.source}: the flight record lasts "
+                            f"{float(rec.t[-1] - rec.t[0]):g} s but the frequency data "
+                            f"{fd.source} were transformed from {fd.duration:g} s")
     say = settings.progress or (lambda text: None)
-    model, declared = with_declared_sensors(model)
-    sel = Selection(model, data, settings.noise, settings.alpha)
+    declared_models = [with_declared_sensors(m) for m in models]
+    model, declared = declared_models[0]
+    data = datas[0]
+    sel = Selection(model, data, settings.noise, settings.alpha,
+                    others=tuple((m, d) for (m, _), d in zip(declared_models[1:], datas[1:])),
+                    labels=None if labels is None else tuple(labels))
     base, sel = sel.with_noise_model(settings.process_noise)
     if settings.candidates is None:
         names, skipped = candidate_effects(model, data, kinds=settings.kinds)
@@ -110,7 +136,7 @@ def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = 
     say(f"base model {base.label}: ln L = {base.log_likelihood:.2f}"
         + (f"; turbulence in the noise model: {', '.join(sel.process_noise.channels)}"
            if sel.coloured else ""))
-    analysis_base = _analyse(base, settings.alpha)
+    analysis_base = analyse(base, settings.alpha)
     state = base
     records: list[Candidate] = []
     history: list[str] = []
@@ -131,9 +157,8 @@ def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = 
         if not testable:
             break
         n_tests = len(testable)
-        analysis_now = _analyse(state, settings.alpha)
-        tangents = {r.effect: effect_tangent(state, pool[r.effect], data, settings.noise)
-                    for r in testable}
+        analysis_now = analyse(state, settings.alpha)
+        tangents = {r.effect: effect_tangent(state, pool[r.effect]) for r in testable}
         classes = equivalence_classes([n for n in names if n in tangents], tangents)
         trials = {}
         for rec in _to_refit(testable, classes, settings.n_refit, settings.hints):
@@ -165,7 +190,7 @@ def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = 
         for line in dropped:
             history.append(line)
             say(line)
-    analysis_final = _analyse(state, settings.alpha)
+    analysis_final = analyse(state, settings.alpha)
     final_names = {e.name for e in state.effects}
     for rec in records:
         rec.accepted = rec.accepted and rec.effect in final_names
@@ -175,7 +200,7 @@ def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = 
               for rec in records if rec.accepted and rec.group]
     time_before = time_after = None
     if flight is not None:
-        time_before, time_after = fit_of_state(base, flight), fit_of_state(state, flight)
+        time_before, time_after = _replay(base, flights), _replay(state, flights)
     validation = None
     if validate is not None:
         validation = validation_report({"before": base, "after": state}, validate,
@@ -187,10 +212,18 @@ def diagnose(model: LateralModel, data: FrequencyData, settings: LoopSettings = 
                       _noise_report(base, state), declared, "; ".join(groups) or None)
 
 
-def _analyse(state: FitState, alpha: float) -> ResidualAnalysis:
-    """:func:`analyse_residuals` of a fit, against its own noise model's spectrum."""
-    return analyse_residuals(state.likelihood, state.result, alpha=alpha,
-                             spectra=state.spectra if state.coloured else None)
+def _as_list(x) -> list:
+    """``x`` as a list: itself if a list or tuple, else the one-entry list."""
+    return list(x) if isinstance(x, (list, tuple)) else [x]
+
+
+def _replay(state: FitState, flights: list[FlightData]):
+    """The time-domain replay (:func:`fit_of_state`) of a fit on its record, or of each
+    maneuver of a joint fit on its own ({label: replay})."""
+    replays = [fit_of_state(s, f) for s, f in zip(segment_states(state), flights)]
+    if not state.joint:
+        return replays[0]
+    return dict(zip(state.likelihood.labels, replays))
 
 
 def _noise_report(base: FitState, final: FitState) -> dict:
@@ -201,8 +234,8 @@ def _noise_report(base: FitState, final: FitState) -> dict:
            if key in chosen}
     for label, state in (("before", base), ("after", final)):
         nm = state.result.noise_model or {}
-        out[label] = {key: nm[key] for key in ("measurement_noise", "spectrum", "disturbances")
-                      if key in nm} or None
+        out[label] = {key: nm[key] for key in ("measurement_noise", "spectrum", "disturbances",
+                                               "channels", "segments") if key in nm} or None
     return out
 
 
@@ -273,7 +306,7 @@ def _refit(sel: Selection, state: FitState, eff: Piece, rec: Candidate, n_tests:
     trial = sel.fit(state.effects + (eff,), state.values)
     rec.refit = True
     rec.delta_log_likelihood = float(trial.log_likelihood - state.log_likelihood)
-    trial_analysis = _analyse(trial, alpha)
+    trial_analysis = analyse(trial, alpha)
     ratio = coloured_ratio(trial, [p.name for p in eff.parameters])
     rec.coloured_ratio = float(ratio)
     factor = min(1.0, ratio) if trial_analysis.structured else 1.0
@@ -300,7 +333,12 @@ def _verdict(state: FitState, analysis: ResidualAnalysis) -> tuple[str, tuple[di
 def _settings_report(sel: Selection, settings: LoopSettings, names: list[str]) -> dict:
     """LOOP.json ``settings``: the grid, noise form, levels and candidates of the run."""
     data = sel.data
-    return {"band_rad_s": [float(data.band[0]), float(data.band[1])],
+    several = {} if not sel.others else {"segments": [
+        {"label": label, "source": str(d.source), "band_rad_s": [float(d.band[0]),
+                                                                  float(d.band[1])],
+         "n_frequencies": int(d.m), "duration_s": float(d.duration)}
+        for label, (_, d) in zip(sel.segment_labels, sel.segments)]}
+    return {**several, "band_rad_s": [float(data.band[0]), float(data.band[1])],
             "n_frequencies": int(data.m),
             "grid": ("natural 2*pi*k/T" if data.natural
                      else f"uniform step {data.settings['step_rad_s']} rad/s"),

@@ -1,10 +1,12 @@
-"""The loop on several maneuvers: each diagnosed alone, every effect found checked on all.
+"""The loop on several maneuvers: one run on their joint likelihood, each effect found checked on each.
 
-:func:`diagnose_maneuvers` runs :func:`bayeslat.loop.loop.diagnose` on each maneuver (its
-own base fit, noise model and selection), then refits every effect that any maneuver's
-loop added on each maneuver whose loop did not (that maneuver's final model plus the
-effect, with its noise model), and reports, per effect parameter, each maneuver's
-estimate with its bound and the chi-square test of equal values:
+:func:`diagnose_maneuvers` runs :func:`bayeslat.loop.loop.diagnose` on all maneuvers at once:
+every fit and test of the run is of the joint likelihood (derivatives and effect
+parameters shared, boundary nuisance and noise model per maneuver), the same likelihood
+``bayeslat estimate`` and ``bayeslat sample`` use for several maneuvers. Then each effect
+the joint run added is refitted on each maneuver alone (that maneuver's part of the final
+model, with its own noise model), and per effect parameter the maneuvers' estimates with
+their bounds are compared by the chi-square test of equal values:
 
     x_bar = sum_i w_i x_i / sum_i w_i,   w_i = 1/sd_i^2,   chi2 = sum_i w_i (x_i - x_bar)^2
 
@@ -12,12 +14,9 @@ with N - 1 degrees of freedom; for two maneuvers sqrt(chi2) = |x_1 - x_2| /
 sqrt(sd_1^2 + sd_2^2), the difference in standard deviations (12.3 +/- 0.5 m and
 11.4 +/- 0.5 m differ by 1.3 sigma). An effect is consistent when no parameter's test
 rejects at the loop's alpha. A physical effect (a vane ahead of the c.g.) has one value
-on every maneuver; an effect that only one maneuver needs, or whose values disagree,
-stands for something else (a maneuver-specific disturbance, a model error the effect
-mimics on that input).
-
-Each maneuver's loop is the one-maneuver loop unchanged: the joint likelihood is not
-used here, so a maneuver's verdict does not depend on the others'.
+on every maneuver; an effect whose values disagree stands for something else (a
+maneuver-specific disturbance, a model error the effect mimics on one input), which the
+joint fit's single value would hide.
 """
 
 from __future__ import annotations
@@ -32,7 +31,8 @@ from bayeslat.data.record import FlightData
 from bayeslat.loop.loop import LoopSettings, diagnose
 from bayeslat.loop.report import LoopResult
 from bayeslat.loop.selection import Selection, effect_estimate, finite_or_none
-from bayeslat.model.effects import make_effect, with_declared_sensors
+from bayeslat.loop.segments import segment_states
+from bayeslat.model.effects import with_declared_sensors
 from bayeslat.model.lateral import LateralModel
 
 
@@ -60,25 +60,21 @@ def consistency(estimates: Sequence[tuple[float, float]], alpha: float) -> dict:
 def diagnose_maneuvers(maneuvers: Sequence[tuple[LateralModel, FrequencyData,
                                                  FlightData | None]],
                        settings: LoopSettings = LoopSettings(),
-                       labels: Sequence[str] | None = None) -> tuple[list[LoopResult], dict]:
-    """The loop on each of ``maneuvers`` ((model, frequency data, flight record or None)
-    each), and the cross-maneuver report (module docstring): ``(results, report)`` with
-    ``report = {"labels", "effects": {effect: {"found_on", "refitted_on", "parameters":
-    {name: {"estimates": [[value, bound], ...], **consistency}}, "consistent"}}}``."""
+                       labels: Sequence[str] | None = None) -> tuple[LoopResult, dict]:
+    """The loop on the joint likelihood of ``maneuvers`` ((model, frequency data, flight
+    record or None) each), and the per-maneuver check of what it added (module
+    docstring): ``(result, report)`` with ``report = {"labels", "effects": {effect:
+    {"parameters": {name: {"estimates": [[value, bound], ...], **consistency}},
+    "consistent"}}, "test"}``."""
     labels = list(labels or (f"s{i}" for i in range(1, len(maneuvers) + 1)))
-    results = [diagnose(model, data, settings, flight=flight)
-               for model, data, flight in maneuvers]
-    found = list(dict.fromkeys(name for r in results for name in r.added))
+    models, datas, flights = zip(*maneuvers)
+    result = diagnose(list(models), list(datas), settings, labels=labels,
+                      flight=None if any(f is None for f in flights) else list(flights))
+    final = segment_states(result.after)
     effects = {}
-    for name in found:
-        per_maneuver, found_on, refitted_on = [], [], []
-        for label, (model, data, _), result in zip(labels, maneuvers, results):
-            if name in result.added:
-                per_maneuver.append(result.effect_estimate(name))
-                found_on.append(label)
-            else:
-                per_maneuver.append(_refit(model, data, settings, result, name))
-                refitted_on.append(label)
+    for effect in result.after.effects:
+        per_maneuver = [_refit_alone(model, data, settings, state, effect)
+                        for model, data, state in zip(models, datas, final)]
         params = {}
         for key in per_maneuver[0]:
             estimates = [[float(est[key][0]), finite_or_none(est[key][1])]
@@ -87,22 +83,23 @@ def diagnose_maneuvers(maneuvers: Sequence[tuple[LateralModel, FrequencyData,
                                settings.alpha)
             params[key] = {"estimates": estimates, **test}
         verdicts = [p["consistent"] for p in params.values()]
-        effects[name] = {"found_on": found_on, "refitted_on": refitted_on,
-                         "parameters": params,
-                         "consistent": None if None in verdicts else all(verdicts)}
-    return results, {"labels": labels, "effects": effects,
-                     "test": "chi-square of equal values across maneuvers (N - 1 degrees of "
-                             f"freedom), consistent when p > alpha = {settings.alpha}"}
+        effects[effect.name] = {"parameters": params,
+                                "consistent": None if None in verdicts else all(verdicts)}
+    return result, {"labels": labels, "effects": effects,
+                    "test": "each effect of the joint fit refitted on each maneuver alone; "
+                            "chi-square of equal values across maneuvers (N - 1 degrees of "
+                            f"freedom), consistent when p > alpha = {settings.alpha}"}
 
 
-def _refit(model: LateralModel, data: FrequencyData, settings: LoopSettings,
-           result: LoopResult, name: str) -> dict[str, tuple[float, float]]:
-    """The effect ``name`` added to a maneuver's final model, refitted there with that
-    loop's noise model: {short parameter name: (value, bound)}."""
+def _refit_alone(model: LateralModel, data: FrequencyData, settings: LoopSettings,
+                 state, effect) -> dict[str, tuple[float, float]]:
+    """One maneuver's part of the joint run's final fit (``state``:
+    :func:`~bayeslat.loop.segments.segment_state`) refitted on that maneuver alone, from
+    the joint estimates, with its own noise model: {short parameter name: (value,
+    bound)} of ``effect``."""
     base, _ = with_declared_sensors(model)
-    state = result.before.result.noise_state
+    noise_state = state.result.noise_state
     sel = Selection(base, data, settings.noise, settings.alpha,
-                    process_noise=state if state is not None and state.channels else None)
-    effect = make_effect(name, base.aircraft, base_case=base.case, forms=base.forms)
-    fitted = sel.fit(result.after.effects + (effect,), start=result.after.values)
+                    process_noise=noise_state if state.coloured else None)
+    fitted = sel.fit(state.effects, start=state.values)
     return effect_estimate(fitted.result, effect)

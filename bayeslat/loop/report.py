@@ -38,6 +38,8 @@ def verdict_line(verdict: str, unexplained) -> str:
         text = f"{entry['output']} {lo:.3g}-{hi:.3g} rad/s"
         if entry.get("t_s") is not None:
             text += f" at {entry['t_s'][0]:.1f}-{entry['t_s'][1]:.1f} s"
+        if entry.get("segment") is not None:
+            text = f"{entry['segment']}: {text}"
         if text not in where:
             where.append(text)
     return verdict + (f" ({'; '.join(where)})" if where else "")
@@ -46,14 +48,28 @@ def verdict_line(verdict: str, unexplained) -> str:
 def summary_line(doc: dict) -> str:
     """One line of a LOOP.json document: :func:`verdict_line` and, when the record was
     replayed, the time-domain residual RMS before -> after (initial state and biases
-    fitted) as % of each output's RMS."""
+    fitted) as % of each output's RMS (of several maneuvers, each's by its label)."""
     line = verdict_line(doc.get("verdict", ""), doc.get("unexplained", []))
     fits = [(doc.get(key) or {}).get("time_fit") for key in ("before", "after")]
     if all(fits):
-        before, after = (f["relative_error"] for f in fits)
-        line += "; time-domain residual RMS, % of signal (x0, biases fitted): " + ", ".join(
-            f"{n} {100 * before[n]:.1f}->{100 * after[n]:.1f}" for n in before)
+        several = "relative_error" not in fits[0]
+        pairs = ([(f"{label}: ", fits[0][label], fits[1][label]) for label in fits[0]]
+                 if several else [("", fits[0], fits[1])])
+        line += "; time-domain residual RMS, % of signal (x0, biases fitted): " + "; ".join(
+            prefix + ", ".join(f"{n} {100 * b['relative_error'][n]:.1f}->"
+                               f"{100 * a['relative_error'][n]:.1f}"
+                               for n in b["relative_error"])
+            for prefix, b, a in pairs)
     return line
+
+
+def _per_maneuver(replay, convert):
+    """``convert`` of a replay, of each maneuver's ({label: replay}), or None."""
+    if replay is None:
+        return None
+    if isinstance(replay, dict):
+        return {label: convert(r) for label, r in replay.items()}
+    return convert(replay)
 
 
 @dataclass(frozen=True)
@@ -126,9 +142,9 @@ class LoopResult:
     def _snapshot(self, state: FitState, analysis: ResidualAnalysis, replay) -> dict:
         out = {"model": state.label,
                "log_likelihood": state.log_likelihood,
-               "residual_rms": per_output(analysis.rms),
-               "residual_rms_time": None if replay is None else per_output(replay.rms),
-               "time_fit": None if replay is None else replay.as_dict(),
+               "residual_rms": analysis.rms_by_output(),
+               "residual_rms_time": _per_maneuver(replay, lambda r: per_output(r.rms)),
+               "time_fit": _per_maneuver(replay, lambda r: r.as_dict()),
                "parameters": state.result.as_dict(),
                "converged": bool(state.result.converged),
                "warnings": list(state.result.warnings),

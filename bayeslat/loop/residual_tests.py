@@ -156,6 +156,10 @@ class ResidualAnalysis:
                                         f"{self.time_tests} windows tested)"})
         return out
 
+    def rms_by_output(self) -> dict:
+        """{output: frequency-domain residual RMS} (LOOP.json ``residual_rms``)."""
+        return per_output(self.rms)
+
     def as_dict(self) -> dict:
         return {
             "rms": per_output(self.rms),

@@ -36,8 +36,9 @@ from scipy import stats
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.estimate import (estimate, fit_noise_model, per_frequency_loglike,
                                          residual_spectra)
+from bayeslat.inference.joint import JointLikelihood, equation_error_start_of
 from bayeslat.inference.likelihood import Likelihood
-from bayeslat.inference.mle import FitResult, equation_error_start, fit
+from bayeslat.inference.mle import FitResult, fit
 from bayeslat.inference.process_noise import NoiseState
 from bayeslat.loop.residual_tests import (MAX_LAG, ResidualAnalysis, grid_correlation_factor,
                                           independent_stride, n_lags)
@@ -49,7 +50,11 @@ from bayeslat.model.lateral import LateralModel
 
 @dataclass(frozen=True)
 class FitState:
-    """One fitted model: its effects, the model at the estimates, likelihood and fit."""
+    """One fitted model: its effects, the model at the estimates, likelihood and fit.
+
+    Of several maneuvers ``likelihood`` is their
+    :class:`~bayeslat.inference.joint.JointLikelihood` and ``model`` the first segment's
+    (:mod:`bayeslat.loop.segments` gives each segment's own view)."""
 
     effects: tuple[Piece, ...]
     model: LateralModel
@@ -78,9 +83,15 @@ class FitState:
         state = self.result.noise_state
         return state is not None and bool(state.channels)
 
+    @property
+    def joint(self) -> bool:
+        """Is this a fit of several maneuvers?"""
+        return isinstance(self.likelihood, JointLikelihood)
+
     @cached_property
     def spectra(self) -> np.ndarray:
-        """The residual spectral covariance S_k (m, 5, 5) the fit's noise model gives."""
+        """The residual spectral covariance S_k (m, 5, 5) the fit's noise model gives
+        ((m, 5 N, 5 N) block-diagonal for N maneuvers)."""
         return residual_spectra(self.likelihood, self.result)
 
     def per_frequency_loglike(self) -> np.ndarray:
@@ -158,16 +169,33 @@ ABSORBED = 1e-6
 def small_sample_factor(likelihood: Likelihood) -> float:
     """1 - p / (2 m n_out): the noise covariance comes from the same residuals, and each of
     the p real parameters (model and boundary nuisance) takes one of the 2 m n_out real
-    degrees of freedom, so S is low and chi-square statistics high by about this factor."""
-    n_real = 2 * likelihood.data.m * len(OUTPUT_NAMES)
+    degrees of freedom, so S is low and chi-square statistics high by about this factor
+    (m the frequencies of every maneuver of a joint likelihood)."""
+    n_real = 2 * likelihood.n_frequencies * len(OUTPUT_NAMES)
     return max(0.5, 1.0 - likelihood.n / n_real)
 
 
-def null_sensitivities(state: FitState, effect: Piece, data: FrequencyData, noise: str
+def with_effects(likelihood, effects: Sequence[Piece], masks=None):
+    """The likelihood of the same data, noise form and boundary treatment with ``effects``
+    added to its model (to every segment's of a joint likelihood); ``masks`` one 0/1
+    residual mask per segment (None: none)."""
+    if isinstance(likelihood, JointLikelihood):
+        masks = [None] * len(likelihood.segments) if masks is None else masks
+        return JointLikelihood([with_effects(seg, effects, [mask])
+                                for seg, mask in zip(likelihood.segments, masks)],
+                               likelihood.labels)
+    return Likelihood(compose(likelihood.model, effects), likelihood.data,
+                      boundary=likelihood.boundary, noise=likelihood.noise,
+                      mask=None if masks is None else masks[0])
+
+
+def null_sensitivities(state: FitState, effect: Piece
                        ) -> tuple[Likelihood, np.ndarray, np.ndarray, list[int]]:
     """``state``'s model with ``effect`` added at its null: the likelihood, residuals
-    (m, 5), sensitivities dY/dtheta (m, 5, n) and the columns of the effect's parameters."""
-    L = Likelihood(compose(state.model, [effect]), data, noise=noise)
+    (m, 5), sensitivities dY/dtheta (m, 5, n) and the columns of the effect's parameters
+    (of several maneuvers: side by side, :class:`~bayeslat.inference.joint.
+    JointLikelihood`)."""
+    L = with_effects(state.likelihood, [effect])
     theta = start_values(L, state.values)
     own = [L.names.index(p.name) for p in effect.parameters]
     theta[own] = effect.null
@@ -175,15 +203,15 @@ def null_sensitivities(state: FitState, effect: Piece, data: FrequencyData, nois
     return L, v, J, own
 
 
-def score_test(state: FitState, effect: Piece, data: FrequencyData, noise: str,
-               correlation_factor: float = 1.0) -> tuple[float, float, str]:
+def score_test(state: FitState, effect: Piece, correlation_factor: float = 1.0
+               ) -> tuple[float, float, str]:
     """Score (LM) statistic of ``effect`` at the fit ``state``, its parameters at null.
 
     Returns (LM, p-value, note); a note says why an effect is not identifiable (no
     sensitivity on these data, or absorbed exactly by the free parameters), and the
     statistic is then 0 with p-value 1.
     """
-    L, v, J, own = null_sensitivities(state, effect, data, noise)
+    L, v, J, own = null_sensitivities(state, effect)
     W = np.linalg.solve(state.spectra, J)                              # S_k^-1 J_k
     g = 2 * np.real(np.einsum("kip,ki->p", W.conj(), v))
     F = 2 * np.real(np.einsum("kip,kiq->pq", J.conj(), W))
@@ -221,6 +249,9 @@ def coloured_ratio(state: FitState, names: Sequence[str], max_lag: int = MAX_LAG
     ``max_lag``, formed on the residuals whitened by the fit's S_k)
     over the ordinary Wald statistic with F^{-1}. About 1 for white residuals; below 1 when
     residual structure the fit leaves in place inflates the ordinary statistic.
+
+    Of several maneuvers R is each segment's own (its block, over its own frequencies,
+    with its own number of lags): residuals of different maneuvers are independent.
     """
     L, res = state.likelihood, state.result
     v, J = L.residuals_and_jacobian(res.values)
@@ -229,12 +260,15 @@ def coloured_ratio(state: FitState, names: Sequence[str], max_lag: int = MAX_LAG
     e = np.linalg.solve(C, v[..., None])[..., 0]
     W = np.linalg.solve(C, J)
     m = v.shape[0]
-    lags = n_lags(m, max_lag)
+    rows = np.repeat([seg.data.m for seg in _segments(L)], len(OUTPUT_NAMES))
+    same = np.equal.outer(np.arange(rows.size) // len(OUTPUT_NAMES),
+                          np.arange(rows.size) // len(OUTPUT_NAMES))
+    lags = n_lags(int(rows.min()), max_lag)
     B = np.zeros((J.shape[2], J.shape[2]))
     for lag in range(-lags, lags + 1):
         a = slice(max(0, lag), m + min(0, lag))
         b = slice(max(0, -lag), m - max(0, lag))
-        R = np.einsum("ki,kj->ij", e[a], e[b].conj()) / m
+        R = np.einsum("ki,kj->ij", e[a], e[b].conj()) / rows * same
         B += (1 - abs(lag) / (lags + 1)) * 2 * np.real(
             np.einsum("kip,ij,kjq->pq", W[a].conj(), R, W[b]))
     cov = res.covariance
@@ -254,6 +288,12 @@ def coloured_ratio(state: FitState, names: Sequence[str], max_lag: int = MAX_LAG
     if wald <= 0:
         return 1.0
     return wald_c / wald
+
+
+def _segments(likelihood) -> tuple[Likelihood, ...]:
+    """The one-maneuver likelihoods of ``likelihood`` (itself for one maneuver)."""
+    return (likelihood.segments if isinstance(likelihood, JointLikelihood)
+            else (likelihood,))
 
 
 def vuong_statistic(a: FitState, b: FitState) -> float:
@@ -288,6 +328,12 @@ class Selection:
     every fit also carries that noise model's disturbances, their intensities and time
     constants refitted jointly: the null hypothesis of each test then has the residual
     colour turbulence gives.
+
+    With ``others`` (further maneuvers: (base model, data) each, at their own flight
+    conditions) every fit is of the joint likelihood of all
+    (:class:`~bayeslat.inference.joint.JointLikelihood`, segments labelled ``labels``):
+    the effects' parameters shared like the derivatives, each segment its own boundary
+    nuisance and noise model.
     """
 
     base: LateralModel
@@ -295,6 +341,18 @@ class Selection:
     noise: str
     alpha: float
     process_noise: NoiseState | None = None
+    others: tuple[tuple[LateralModel, FrequencyData], ...] = ()
+    labels: tuple[str, ...] | None = None
+
+    @property
+    def segments(self) -> tuple[tuple[LateralModel, FrequencyData], ...]:
+        """(base model, data) of every maneuver, the first one's first."""
+        return ((self.base, self.data),) + tuple(self.others)
+
+    @property
+    def segment_labels(self) -> tuple[str, ...]:
+        """The maneuvers' labels: ``labels``, or s1, s2, ..."""
+        return self.labels or tuple(f"s{i}" for i in range(1, len(self.segments) + 1))
 
     @property
     def coloured(self) -> bool:
@@ -302,49 +360,63 @@ class Selection:
 
     @property
     def correlation_factor(self) -> float:
-        """c = T d_omega / (2 pi) <= 1 of the data's grid (:func:`grid_correlation_factor`)."""
-        return grid_correlation_factor(self.data)
+        """c = T d_omega / (2 pi) <= 1 of the data's grid (:func:`grid_correlation_factor`;
+        of several maneuvers their mean weighted by their frequencies)."""
+        factors = [grid_correlation_factor(data) for _, data in self.segments]
+        if len(factors) == 1:
+            return factors[0]
+        m = [data.m for _, data in self.segments]
+        return float(np.dot(factors, m) / sum(m))
 
     @property
     def n_observations(self) -> float:
-        """n = c 2 m n_out: the independent real observations (BIC's n)."""
-        return self.correlation_factor * 2 * self.data.m * len(OUTPUT_NAMES)
+        """n = c 2 m n_out: the independent real observations (BIC's n), summed over the
+        maneuvers."""
+        return float(sum(grid_correlation_factor(data) * 2 * data.m * len(OUTPUT_NAMES)
+                         for _, data in self.segments))
+
+    def likelihood(self, effects: Sequence[Piece] = (), masks=None):
+        """The likelihood of base + ``effects``: one maneuver's, or the joint likelihood of
+        all; ``masks`` one 0/1 residual mask (m_s, 5) per maneuver (None: none)."""
+        masks = [None] * len(self.segments) if masks is None else masks
+        parts = [Likelihood(compose(model, effects), data, noise=self.noise, mask=mask)
+                 for (model, data), mask in zip(self.segments, masks)]
+        return JointLikelihood(parts, self.segment_labels) if self.others else parts[0]
 
     def with_noise_model(self, mode: str) -> tuple[FitState, "Selection"]:
         """The base fit with its noise model chosen by ``mode`` ("auto", "on", "off":
         :func:`bayeslat.inference.estimate.estimate`), and the selection whose fits
         carry that noise model."""
-        model = compose(self.base, ())
-        L = Likelihood(model, self.data, noise=self.noise)
-        result = estimate(L, equation_error_start(L), process_noise=mode)
+        L = self.likelihood()
+        result = estimate(L, equation_error_start_of(L), process_noise=mode)
         state = result.noise_state
         chosen = replace(self, process_noise=state if state is not None and state.channels
                          else None)
-        return chosen._state((), model, L, result), chosen
+        return chosen._state((), L, result), chosen
 
     def fit(self, effects: Sequence[Piece], start: dict[str, float] | None = None,
-            S: np.ndarray | None = None, mask: np.ndarray | None = None) -> FitState:
+            S: np.ndarray | None = None, masks=None) -> FitState:
         """Fit base + ``effects``: from ``start`` by name (None: the equation-error start),
-        at a fixed noise covariance ``S`` if given, with residuals weighted by ``mask``
-        (both white-noise fits), else with the selection's noise model."""
-        model = compose(self.base, effects)
-        L = Likelihood(model, self.data, noise=self.noise, mask=mask)
-        theta0 = equation_error_start(L) if start is None else start_values(L, start)
-        if self.coloured and S is None and mask is None:
+        at a fixed noise covariance ``S`` if given, with residuals weighted by ``masks``
+        (one per maneuver; both white-noise fits), else with the selection's noise model."""
+        L = self.likelihood(effects, masks)
+        theta0 = equation_error_start_of(L) if start is None else start_values(L, start)
+        if self.coloured and S is None and masks is None:
             result = fit_noise_model(L, self.process_noise.channels, theta0,
                                      self.process_noise)
         else:
             result = fit(L, theta0, S=S)
-        return self._state(tuple(effects), model, L, result)
+        return self._state(tuple(effects), L, result)
 
     @staticmethod
-    def _state(effects, model, L, result) -> FitState:
+    def _state(effects, L, result) -> FitState:
+        model = L.model
         fitted = model.with_parameters(**{n: result.value(n) for n in model.param_names})
         return FitState(tuple(effects), fitted, L, result)
 
     def score(self, state: FitState, effect: Piece) -> tuple[float, float, str]:
         """:func:`score_test` of ``effect`` at ``state`` on these data."""
-        return score_test(state, effect, self.data, self.noise, self.correlation_factor)
+        return score_test(state, effect, self.correlation_factor)
 
     def lr_statistic(self, larger: FitState, smaller: FitState, factor: float = 1.0) -> float:
         """2 (ln L_larger - ln L_smaller) c ``factor`` (1 - p/(2 m n_out)), p of ``larger``."""
@@ -365,13 +437,17 @@ class Selection:
         the noise covariance of the full-band ``state`` fit (a likelihood ratio with known
         noise), and that LR must pass ``threshold``. Returns (passes, LR).
         """
-        mask = np.ones((self.data.m, len(OUTPUT_NAMES)))
-        stride = independent_stride(after.correlation_factor)
-        for b in after.bands:
-            mask[min(b.bins):max(b.bins) + stride, OUTPUT_NAMES.index(b.output)] = 0.0
+        parts = after.parts if self.others else (after,)
+        masks = []
+        for (_, data), part in zip(self.segments, parts):
+            mask = np.ones((data.m, len(OUTPUT_NAMES)))
+            stride = independent_stride(part.correlation_factor)
+            for b in part.bands:
+                mask[min(b.bins):max(b.bins) + stride, OUTPUT_NAMES.index(b.output)] = 0.0
+            masks.append(mask)
         S = state.result.noise_covariance
-        base_sub = self.fit(state.effects, state.values, S, mask)
-        trial_sub = self.fit(trial.effects, trial.values, S, mask)
+        base_sub = self.fit(state.effects, state.values, S, masks)
+        trial_sub = self.fit(trial.effects, trial.values, S, masks)
         lr = self.lr_statistic(trial_sub, base_sub)
         return lr > threshold, lr
 
