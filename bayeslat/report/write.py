@@ -204,17 +204,35 @@ def _json_list(text) -> list:
     return json.loads(text) if isinstance(text, str) and text else []
 
 
+def _rms_rows(doc: dict) -> list:
+    """(output, [rms before, after, time rms before, after]) of a LOOP.json; of several
+    maneuvers one row per maneuver and output (``s1 beta``)."""
+    before, after = doc["before"], doc["after"]
+    several = not set(OUTPUT_NAMES) <= set(before["residual_rms"])
+    labels = list(before["residual_rms"]) if several else [None]
+
+    def pick(table, label, output):
+        table = table or {}
+        return (table.get(label) or {}).get(output) if several else table.get(output)
+
+    return [(f"{label} {o}" if several else o,
+             [pick(before["residual_rms"], label, o), pick(after["residual_rms"], label, o),
+              pick(before.get("residual_rms_time"), label, o),
+              pick(after.get("residual_rms_time"), label, o)])
+            for label in labels for o in OUTPUT_NAMES]
+
+
 def _loop_sections(src: ReportSource, _all: bool) -> list:
     doc = src.doc
     added = [a["effect"] for a in doc.get("added", [])] or ["nothing"]
     blocks = [f"Verdict: {doc.get('verdict')}. Added: {', '.join(added)}. Model before: "
               f"{doc['before']['model']}; after: {doc['after']['model']}."]
     blocks += [f"history: {h}" for h in doc.get("history", [])]
-    blocks += [f"unexplained: {u.get('output')} at {u.get('omega_rad_s')} rad/s: "
-               f"{u.get('note', '')}" for u in doc.get("unexplained", [])]
-    rms_rows = [[o, doc["before"]["residual_rms"][o], doc["after"]["residual_rms"][o],
-                 (doc["before"].get("residual_rms_time") or {}).get(o),
-                 (doc["after"].get("residual_rms_time") or {}).get(o)] for o in OUTPUT_NAMES]
+    blocks += [f"unexplained: {u['segment'] + ' ' if u.get('segment') else ''}"
+               f"{u.get('output')} at {_band(u.get('omega_rad_s'))} rad/s"
+               + (f", {u['t_s'][0]:.1f}-{u['t_s'][1]:.1f} s" if u.get("t_s") else "")
+               + f": {u.get('note', '')}" for u in doc.get("unexplained", [])]
+    rms_rows = [[name, *values] for name, values in _rms_rows(doc)]
     rms_cols = ["output", "rms before", "rms after", "time rms before", "time rms after"]
     blocks.append({"key": "rms", "title": "Residual RMS before and after", "columns": rms_cols,
                    "rows": rms_rows, "text_columns": ["output"],
