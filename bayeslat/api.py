@@ -40,7 +40,7 @@ from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.mle import FitResult, fit_json
 from bayeslat.inference.priors import with_priors
 from bayeslat.model.lateral import LateralModel
-from bayeslat.names import OUTPUT_NAMES
+from bayeslat.names import DEFAULT_MOVES, OUTPUT_NAMES
 
 #: SIDPAC's Example 7.1 for .mat files: 0.1-1.5 Hz in steps of 0.02 Hz (in rad/s; the
 #: upper edge nudged so that 1.5 Hz itself is kept)
@@ -186,23 +186,27 @@ class Fit:
             return time_fit_figure([self.time_histories()], fig=fig)
         raise ModelError(f"unknown figure kind '{kind}'; expected spectra or time")
 
-    def sample(self, *, walkers: int | None = None, steps: int = 5000,
+    def sample(self, *, walkers: int | None = None, steps: int | None = None,
                burn: int | None = None, thin: int | str = "auto", seed: int = 0,
-               noise: str = "plugin", pointwise: bool = True, progress: bool = False,
-               checkpoint: str | Path | None = None, resume: bool = False,
-               force: bool = False) -> "Sample":
+               moves: str = DEFAULT_MOVES, noise: str = "plugin", pointwise: bool = True,
+               progress: bool = False, checkpoint: str | Path | None = None,
+               resume: bool = False, force: bool = False) -> "Sample":
         """The posterior from this fit's likelihood and priors, as ``bayeslat sample``
-        draws it (burn-in a fifth of the steps unless given; thinned by half the
-        shortest autocorrelation time unless ``thin`` is given); ``pointwise`` keeps the
-        per-frequency log-likelihood in ``idata`` (for LOO)."""
+        draws it (steps 1000 with the independence moves, 5000 with the others, unless
+        given; burn-in a fifth of the steps unless given; thinned by half the shortest
+        autocorrelation time unless ``thin`` is given); ``pointwise`` keeps the
+        per-frequency log-likelihood in ``idata`` (for LOO). ``moves``: ``"independence"``
+        (default: a t proposal around the MLE with its covariance for 70 % of the steps,
+        differential evolution for the rest; nearly independent draws where the
+        posterior is near the MLE's Gaussian), ``"de"`` (differential evolution alone)
+        or ``"stretch"`` (:func:`bayeslat.inference.sampler.sample`)."""
         from bayeslat.inference.posterior import Posterior  # emcee: only when sampling
         from bayeslat.inference.sampler import sample
 
         posterior = Posterior(self.likelihood, self.result, noise=noise)
-        result = sample(posterior, walkers=walkers, steps=steps,
-                        burn=steps // 5 if burn is None else burn, thin=thin, seed=seed,
-                        progress=progress, backend_path=checkpoint, resume=resume,
-                        force=force)
+        result = sample(posterior, walkers=walkers, steps=steps, burn=burn, thin=thin,
+                        seed=seed, moves=moves, progress=progress, backend_path=checkpoint,
+                        resume=resume, force=force)
         return Sample(result, self, pointwise=pointwise)
 
 

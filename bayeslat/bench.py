@@ -31,12 +31,14 @@
   model fixed, no gradients) against the white one on the same 64 walkers x 100
   frequencies (target <= 2).
 * ``ess1000_s``: seconds to 1000 effective samples of the slowest parameter of the case I
-  posterior (18 parameters: 14 derivatives, 4 boundary terms), one core (a child process
-  pinned to one CPU, BLAS at one thread): burn-in time plus 1000 / (ESS per second of
-  the kept chain), the ESS of each parameter the smaller of arviz's bulk ESS and
+  posterior (18 parameters: 14 derivatives, 4 boundary terms) with the sampler's default
+  moves and walkers (what ``bayeslat sample`` runs), one core (a child process pinned to
+  one CPU, BLAS at one thread): burn-in time plus 1000 / (ESS per second of the kept
+  chain), the ESS of each parameter the smaller of arviz's bulk ESS and
   steps x walkers / tau; ``ess1000_cpu_s`` the same from the child's CPU time (what the
-  core would take if no other process shared it). Baseline ``ess1000_numpy_solve_s``:
-  the same chain (same seed) on the numpy-solve likelihood.
+  core would take if no other process shared it). Baselines ``ess1000_numpy_solve_s``:
+  the same chain (same seed) on the numpy-solve likelihood; ``ess1000_de_s``: the
+  differential-evolution moves alone.
 * ``exponent_frequencies``, ``exponent_walkers``: slopes of log-log least-squares fits of
   the cost (median CPU time) of one batched evaluation against the number of frequencies
   (25-800, 64 walkers) and of walkers (8-256, 100 frequencies); ``_wall`` the same fit of
@@ -73,6 +75,7 @@ from bayeslat.data.frequency import FrequencyData
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.process_noise import NoiseState, ProcessNoiseLikelihood
 from bayeslat.datasets.twin_otter import data_folder
+from bayeslat.names import DEFAULT_MOVES
 
 #: the case I problem of the log-likelihood and ESS figures
 CASE_I = {"aircraft": "navion-sweep30", "duration": 60.0, "band": (0.1, 10.5),
@@ -467,55 +470,82 @@ def _ess_figures(quick: bool) -> dict:
 
 
 def ess_on_one_core(quick: bool = False) -> dict:
-    """Time to 1000 effective samples of every parameter of the case I posterior.
+    """Time to 1000 effective samples of every parameter of the case I posterior, sampled
+    as ``bayeslat sample`` does it: the sampler's default moves and walkers.
 
-    Pins the process to one CPU. A pilot run gives the autocorrelation time tau; the
-    measured run keeps max(100 tau, 1.2 x 1000 tau / walkers) steps (quick: only the
-    latter) after a burn-in of max(200, 5 tau). ESS per parameter = min(arviz bulk ESS,
-    kept steps x walkers / tau); time to 1000 = burn-in time + 1000 / (slowest ESS per
-    second of the kept chain). The baseline repeats the measured run (same seed) on the
-    numpy-solve likelihood.
+    Pins the process to one CPU. A pilot run gives the largest autocorrelation time tau;
+    the measured run discards ceil(10 tau) steps (the walkers start from a draw of
+    N(MLE, covariance), the posterior's Gaussian approximation, so the burn-in only has
+    to forget the difference between the two, which takes a few tau) and keeps
+    max(100 tau, 1.2 x 1000 tau / walkers) steps (quick: only the latter): at least
+    50 tau even if the pilot underestimated tau twofold, so that tau itself is reliable.
+    ESS per parameter = min(arviz bulk ESS, kept steps x walkers / tau); time to 1000 =
+    burn-in time + 1000 / (slowest ESS per second of the kept chain). Baselines (not
+    quick): the measured run repeated (same seed) on the numpy-solve likelihood
+    (``_numpy_solve``), and the same measurement with differential-evolution moves alone
+    (``_de``, its own pilot).
     """
     from bayeslat.inference.posterior import Posterior
-    from bayeslat.inference.sampler import sample
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     likelihood, fit_result = case_one()
     posterior = Posterior(likelihood, fit_result)
-    pilot = sample(posterior, steps=300 if quick else 1000, burn=100 if quick else 300,
-                   seed=11)
-    tau = float(np.nanmax(pilot.autocorr_time))
-    n_walkers = int(pilot.settings["walkers"])
-    burn = max(200, math.ceil(5 * tau))
-    kept = math.ceil(1.2 * 1000 * tau / n_walkers)
+    numpy_solve = Posterior(NumpySolveLikelihood(likelihood.model, likelihood.data),
+                            fit_result)
+    out: dict = {}
+    plan = _ess_plan(posterior, DEFAULT_MOVES, quick)
+    out["ess_problem"] = {"case": "I", "parameters": posterior.n,
+                         "frequencies": int(likelihood.data.m),
+                         "noise": "plug-in S (MLE)", "cpus": len(os.sched_getaffinity(0)),
+                         **plan}
+    out.update(_ess_run(posterior, plan, ""))
     if not quick:
-        # a short pilot underestimates tau (by ~1.5 here): aim at 50 tau with a margin of 2
+        out.update(_ess_run(numpy_solve, plan, "_numpy_solve"))
+        plan_de = _ess_plan(posterior, "de", quick)
+        out["ess_problem_de"] = plan_de
+        out.update(_ess_run(posterior, plan_de, "_de"))
+    return out
+
+
+def _ess_plan(posterior, moves: str, quick: bool) -> dict:
+    """Walkers (the default), burn-in and kept steps of the measured run with ``moves``,
+    from a pilot run (see :func:`ess_on_one_core`)."""
+    from bayeslat.inference.sampler import sample
+
+    pilot = sample(posterior, steps=300 if quick else 1000, burn=100 if quick else 300,
+                   seed=11, moves=moves)
+    tau = float(np.nanmax(pilot.autocorr_time))
+    walkers = int(pilot.settings["walkers"])
+    kept = math.ceil(1.2 * 1000 * tau / walkers)
+    if not quick:
         kept = max(kept, math.ceil(100 * tau))
-    out = {"ess_problem": {"case": "I", "parameters": posterior.n, "walkers": n_walkers,
-                           "frequencies": int(likelihood.data.m), "moves": "de",
-                           "noise": "plug-in S (MLE)", "cpus": len(os.sched_getaffinity(0)),
-                           "pilot_tau_max": tau, "burn": burn, "kept_steps": kept}}
-    for label, post in (("", posterior),
-                        ("_numpy_solve", Posterior(
-                            NumpySolveLikelihood(likelihood.model, likelihood.data),
-                            fit_result))):
-        cpu0 = time.process_time()
-        res = sample(post, steps=burn + kept, burn=burn, seed=12)
-        cpu = time.process_time() - cpu0
-        ess = np.minimum(res.ess, res.ess_tau)
-        for suffix, seconds in (("", res.elapsed_s), ("_cpu", cpu)):
-            rate = float(np.min(ess)) / (seconds * kept / (burn + kept))
-            out[f"ess1000{label}{suffix}_s"] = seconds * burn / (burn + kept) + 1000 / rate
-            out[f"ess_per_s{label}{suffix}"] = rate
-        out[f"ess_run{label}"] = {
-            "wall_s": res.elapsed_s, "cpu_s": cpu, "min_ess": float(np.min(ess)),
-            "slowest": res.names[int(np.argmin(ess))],
-            "tau_max": float(np.nanmax(res.autocorr_time)),
-            "mean_acceptance": float(np.mean(res.acceptance_fraction)),
-            "converged": bool(res.converged), "warnings": list(res.warnings)}
-        if quick:
-            break
+    return {"moves": moves, "walkers": walkers, "pilot_tau_max": tau,
+            "burn": math.ceil(10 * tau), "kept_steps": kept}
+
+
+def _ess_run(posterior, plan: dict, label: str) -> dict:
+    """The measured run of ``plan``, and its seconds to 1000 effective samples (wall and
+    CPU), under keys with ``label``."""
+    from bayeslat.inference.sampler import sample
+
+    burn, kept = plan["burn"], plan["kept_steps"]
+    cpu0 = time.process_time()
+    res = sample(posterior, walkers=plan["walkers"], steps=burn + kept, burn=burn, seed=12,
+                 moves=plan["moves"])
+    cpu = time.process_time() - cpu0
+    ess = np.minimum(res.ess, res.ess_tau)
+    out: dict = {}
+    for suffix, seconds in (("", res.elapsed_s), ("_cpu", cpu)):
+        rate = float(np.min(ess)) / (seconds * kept / (burn + kept))
+        out[f"ess1000{label}{suffix}_s"] = seconds * burn / (burn + kept) + 1000 / rate
+        out[f"ess_per_s{label}{suffix}"] = rate
+    out[f"ess_run{label}"] = {
+        "wall_s": res.elapsed_s, "cpu_s": cpu, "min_ess": float(np.min(ess)),
+        "slowest": res.names[int(np.argmin(ess))],
+        "tau_max": float(np.nanmax(res.autocorr_time)),
+        "mean_acceptance": float(np.mean(res.acceptance_fraction)),
+        "converged": bool(res.converged), "warnings": list(res.warnings)}
     return out
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from bayeslat.cli_parser import NOT_CONVERGED, UsageError, build_parser
 from bayeslat.errors import BayeslatError
+from bayeslat.names import DEFAULT_STEPS
 
 
 def _cmd_simulate(args) -> int:
@@ -164,11 +165,12 @@ def _cmd_sample(args) -> int:
         print("warning: the MLE did not converge; the posterior starts from it anyway",
               file=sys.stderr)
     posterior = Posterior(likelihood, mle, noise=args.posterior_noise)
-    burn = _burn(args.steps, args.burn)
+    steps = DEFAULT_STEPS[args.moves] if args.steps is None else args.steps
+    burn = _burn(steps, args.burn)
     checkpoint = args.checkpoint or args.output.with_suffix(".chain.h5")
-    result = sample(posterior, walkers=args.walkers, steps=args.steps, burn=burn,
-                    thin=args.thin, seed=args.seed, progress=_progress(args.progress),
-                    backend_path=checkpoint,
+    result = sample(posterior, walkers=args.walkers, steps=steps, burn=burn,
+                    thin=args.thin, seed=args.seed, moves=args.moves,
+                    progress=_progress(args.progress), backend_path=checkpoint,
                     resume=args.resume, force=args.force)
     idata = to_inference_data(result, pointwise=args.pointwise)
     if not isinstance(likelihood, JointLikelihood):     # one maneuver: report rebuilds it

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from bayeslat import __version__
 from bayeslat.errors import BayeslatError
-from bayeslat.names import CASES, DISTURBANCES, NOISE_FORMS, POSTERIOR_NOISE, PROCESS_NOISE_MODES
+from bayeslat.names import (CASES, DEFAULT_MOVES, DEFAULT_STEPS, DISTURBANCES, NOISE_FORMS,
+                            POSTERIOR_NOISE, PROCESS_NOISE_MODES, SAMPLER_MOVES)
 
 #: the exit status when the output was written but the fit or the chain did not converge
 NOT_CONVERGED = 3
@@ -240,9 +241,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_data_options(p)
     p.add_argument("--walkers", type=_positive(int), default=None,
                    help="ensemble size (default 4 per parameter, at least 32)")
-    p.add_argument("--steps", type=_positive(int), default=5000, help="steps per walker")
+    p.add_argument("--steps", type=_positive(int), default=None,
+                   help="steps per walker (default: " + ", ".join(
+                       f"{n} with --moves {m}" for m, n in DEFAULT_STEPS.items()) + ")")
     p.add_argument("--burn", type=int, default=None, help="steps discarded (default steps/5)")
     p.add_argument("--seed", type=int, default=0, help="sampler seed (same seed, same chain)")
+    p.add_argument("--moves", choices=SAMPLER_MOVES, default=DEFAULT_MOVES,
+                   help=f"emcee moves. {DEFAULT_MOVES} (the default, as the MLE and its "
+                   "covariance describe a unimodal posterior well): 70%% of the steps draw "
+                   "every walker afresh from a multivariate t around the MLE with its "
+                   "covariance, 30%% are differential evolution; the draws are then nearly "
+                   "independent (tau of a few steps, tens with de), and a posterior far from "
+                   "the MLE's Gaussian still mixes through the DE share (a low acceptance "
+                   "and a long tau in the report say so). de: differential evolution alone, "
+                   "for a posterior the MLE's covariance describes badly. stretch: emcee's "
+                   "stretch move")
     p.add_argument("--thin", type=_thin, default="auto",
                    help="keep every N-th step after the burn-in; auto: N = max(1, floor(min "
                    "tau / 2)), tau the autocorrelation times (default: auto)")

@@ -36,6 +36,16 @@ NOISE_FORMS = ("diagonal", "full", "sidpac")
 BOUNDARY_FORMS = ("auto", "none", "delta", "ends")
 #: noise treatments of the posterior
 POSTERIOR_NOISE = ("plugin", "marginal")
+#: the sampler's moves: an independence proposal from the MLE's t approximation mixed
+#: with differential evolution, differential evolution alone, emcee's stretch move
+SAMPLER_MOVES = ("independence", "de", "stretch")
+#: the moves ``sample`` uses unless told otherwise
+DEFAULT_MOVES = "independence"
+#: steps per walker of a posterior run unless told otherwise, per moves: after a fifth
+#: is burnt, at least 50 autocorrelation times (what a reliable tau needs) of a
+#: near-Gaussian posterior, where tau is ~3 steps with the independence proposal and
+#: 40-80 with DE
+DEFAULT_STEPS = {"independence": 1000, "de": 5000, "stretch": 5000}
 
 #: unmeasured disturbance inputs of the process-noise model: atmospheric gusts enter the
 #: aerodynamic sideslip, roll rate or yaw rate (the vane reads beta + beta_gust; gyros

@@ -22,7 +22,7 @@ from bayeslat.api import Diagnosis, Fit, Sample
 from bayeslat.errors import DataError
 from bayeslat.inference.arviz_io import load_netcdf, loo
 from bayeslat.plots.posterior import corner_plot, trace_figure
-from conftest import run_cli
+from conftest import assert_posterior_matches_bound, run_cli
 
 WALKERS, STEPS = 40, 600
 
@@ -43,7 +43,9 @@ def fitted(maneuver):
 
 @pytest.fixture(scope="module")
 def draws(fitted):
-    return fitted.sample(walkers=WALKERS, steps=STEPS, seed=4)
+    # DE moves: their autocorrelation time of tens of steps makes the automatic thinning
+    # keep one step in several (the default moves' tau of ~3 steps keeps every step)
+    return fitted.sample(walkers=WALKERS, steps=STEPS, seed=4, moves="de")
 
 
 def test_estimate_is_the_command_lines(fitted, maneuver, tmp_path, capsys):
@@ -90,6 +92,29 @@ def test_sample_gives_draws_with_idata_summary_and_corner(draws, fitted):
     assert isinstance(draws.plot(names=["Clp"]), Figure)
 
 
+def test_default_sampler_is_the_independence_proposal_from_api_and_command_line(
+        fitted, maneuver, tmp_path, capsys):
+    """Without moves or steps: the independence moves, 1000 steps, a fifth burnt, the same
+    chain from Fit.sample and bayeslat sample; the draws reproduce the MLE and its bounds
+    (the posterior of a 5 % noise record is near-Gaussian)."""
+    api = fitted.sample(walkers=WALKERS, seed=4, pointwise=False)
+    out = tmp_path / "default.nc"
+    code, _, err = run_cli(capsys, "sample", maneuver, "--aircraft", "navion-sweep30",
+                           "--process-noise", "off", "--walkers", WALKERS, "--seed", 4,
+                           "-o", out)
+    assert code == 0, err
+    post = load_netcdf(out).posterior
+    settings = api.result.settings
+    assert post.attrs["moves"] == settings["moves"] == "independence"
+    assert post.attrs["steps"] == settings["steps"] == 1000
+    assert post.attrs["burn"] == settings["burn"] == 200
+    for i, name in enumerate(api.names):
+        np.testing.assert_array_equal(post[name].transpose("draw", "chain").values,
+                                      api.result.chain[..., i])
+    assert api.converged and api.result.acceptance_fraction.mean() > 0.45
+    assert_posterior_matches_bound(fitted.result, api.result, fitted.likelihood.n_model)
+
+
 def test_posterior_plots_take_inference_data_read_back(draws, tmp_path):
     path = draws.save(tmp_path / "POSTERIOR.nc")
     idata = load_netcdf(path)
@@ -133,7 +158,7 @@ def test_the_api_is_lazy():
 def _sample(capsys, maneuver, out, *extra):
     return run_cli(capsys, "sample", maneuver, "--aircraft", "navion-sweep30",
                    "--process-noise", "off", "--walkers", WALKERS, "--steps", STEPS,
-                   "--seed", 4, "-o", out, *extra)
+                   "--seed", 4, "--moves", "de", "-o", out, *extra)      # de: thinned
 
 
 def test_sample_files_pointwise_on_request_thinned_checkpoint_removed(maneuver, tmp_path,

@@ -7,6 +7,7 @@ posterior must reproduce the MLE and its Cramer-Rao bounds.
 """
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -63,7 +64,9 @@ def posterior(problem):
 
 @pytest.fixture(scope="module")
 def short_result(posterior):
-    return sample(posterior, walkers=32, steps=300, burn=100, seed=5)
+    # DE moves: tau ~50 steps, so 200 kept steps are a chain too short (the default moves
+    # reach 50 tau in them)
+    return sample(posterior, walkers=32, steps=300, burn=100, seed=5, moves="de")
 
 
 # ----------------------------------------------------------------------------- log_prob
@@ -129,13 +132,22 @@ def _assert_gaussian_crosscheck(mle, result):
         assert abs(row["skewness"]) < 0.3, row
 
 
-def test_posterior_reproduces_mle_and_crb_when_near_gaussian(problem, posterior):
+#: healthy mean acceptance per moves. DE: between too bold and too timid. The default
+#: (independence) accepts the better its t proposal fits: on a Gaussian target in 14
+#: dimensions a t_10 proposal with the target's covariance accepts 0.72 (Monte Carlo of
+#: E min(1, w'/w), w = p/q), so 70 % of such steps and 30 % of DE ones give ~0.6
+ACCEPTANCE = {None: (0.45, 1.0), "de": (0.2, 0.6)}
+
+
+@pytest.mark.parametrize("moves", [None, "de"])
+def test_posterior_reproduces_mle_and_crb_when_near_gaussian(problem, posterior, moves):
     likelihood, mle = problem
     # start in a ball 10x smaller than the CRBs: the chain has to expand to the posterior
     result = sample(posterior, walkers=56, steps=2000, burn=500, seed=11,
-                    init_scale=0.1)
+                    init_scale=0.1, **({} if moves is None else {"moves": moves}))
     assert result.chain.shape == (1500, 56, 14)
-    assert 0.2 < result.acceptance_fraction.mean() < 0.6
+    low, high = ACCEPTANCE[moves]
+    assert low < result.acceptance_fraction.mean() < high
     assert np.all(result.ess_tau > 1000)
     _assert_gaussian_crosscheck(mle, result)
 
@@ -205,6 +217,53 @@ def test_independence_move_samples_targets_it_is_not_centred_on():
     assert abs(x.mean() - 3.0) < 5 * np.sqrt(3.0 / ess)
     assert abs(x.var() - 3.0) < 0.15
     assert abs(stats.skew(x) - 2 / np.sqrt(3)) < 0.1
+
+
+class _GaussianTarget:
+    """What ``sample`` reads of a Posterior, over the closed-form target N(mean, cov), with
+    an "MLE" (the centre and covariance of the starting ball and of the independence
+    proposal) elsewhere."""
+
+    def __init__(self, mean, cov, centre, centre_cov):
+        self.mean, self.icov, self.n = mean, np.linalg.inv(cov), mean.size
+        self.names = tuple(f"x{i}" for i in range(self.n))
+        sd = np.sqrt(np.diag(cov))
+        self.lower, self.upper = mean - 50 * sd, mean + 50 * sd
+        self.fit_result = SimpleNamespace(values=centre, covariance=centre_cov,
+                                          bounds=np.sqrt(np.diag(centre_cov)), information={})
+
+    def log_prob(self, theta):
+        d = np.atleast_2d(theta) - self.mean
+        return -0.5 * np.einsum("ki,ij,kj->k", d, self.icov, d)
+
+
+def test_default_moves_recover_a_posterior_off_the_mle_and_wider_and_say_so():
+    """The default moves on a correlated Gaussian 3 proposal sd off the MLE in every
+    parameter and twice as wide as its covariance: the walkers start at the MLE, the
+    independence proposal rarely lands in the posterior, and the DE share has to carry
+    the chain there. Means and variances against the closed form within 4 Monte Carlo
+    standard errors (the variance's from the autocorrelation time of the squared
+    deviations); the low acceptance is reported and names the remedy."""
+    import emcee
+
+    rng = np.random.default_rng(8)
+    a = rng.standard_normal((4, 4))
+    centre_cov = a @ a.T / 4 + 0.5 * np.eye(4)
+    centre = rng.standard_normal(4)
+    mean, cov = centre + 3 * np.sqrt(np.diag(centre_cov)), 2 * centre_cov
+    result = sample(_GaussianTarget(mean, cov, centre, centre_cov), steps=5000, seed=2)
+    assert result.settings["moves"] == "independence"
+    ess = np.minimum(result.ess, result.ess_tau)
+    assert np.all(ess > 1000)
+    var = np.diag(cov)
+    assert np.all(np.abs(result.mean - mean) < 4 * np.sqrt(var / ess))
+    squared = (result.chain - mean) ** 2
+    ess_squared = squared.shape[0] * squared.shape[1] / emcee.autocorr.integrated_time(
+        squared, tol=0)
+    # Var[(x - mean)^2] = 2 var^2 for a Gaussian
+    assert np.all(np.abs(squared.mean(axis=(0, 1)) - var) < 4 * var * np.sqrt(2 / ess_squared))
+    assert result.acceptance_fraction.mean() < 0.15 and not result.converged
+    assert any("--moves de" in w for w in result.warnings), result.warnings
 
 
 def test_same_seed_same_chain_other_seed_other_chain(posterior):

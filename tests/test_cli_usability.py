@@ -265,14 +265,18 @@ def test_short_chain_gives_one_line_of_advice_and_exit_3(tmp_path, capsys):
                    "-o", data)[0] == 0
     out = tmp_path / "post.nc"
     steps = 200
+    # DE moves (tau of tens of steps): 160 kept steps are too few, where the default
+    # moves' tau of ~3 steps would make them enough
     code, _, err = run_cli(capsys, "sample", data, "--aircraft", "navion", "--model", "III",
-                           "--steps", steps, "--thin", 1, "-o", out)   # the whole chain kept
+                           "--steps", steps, "--thin", 1, "--moves", "de",
+                           "-o", out)   # the whole chain kept
     assert code == 3, err
     assert out.exists()
     advice = [line for line in err.splitlines() if "rerun with --steps >=" in line]
     assert len(advice) == 1, err
     # no per-parameter lines left: each parameter's name appears in no other warning
     idata = az.from_netcdf(out)
+    assert idata.posterior.attrs["moves"] == "de"
     names = list(idata.posterior.data_vars)
     for line in err.splitlines():
         if line.startswith("warning:") and line not in advice:

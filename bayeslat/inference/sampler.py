@@ -8,6 +8,16 @@ in the optional :class:`~bayeslat.inference.checkpoint.Checkpoint`; the converge
 (integrated autocorrelation time, chain length in autocorrelation times, ESS, acceptance)
 is reported in the result, never silently.
 
+Moves: by default (``moves="independence"``) 70 % of the steps propose for every walker a
+fresh draw from a multivariate t around the MLE with the MLE's covariance (the
+posterior's Gaussian approximation, the same one the starting ball is drawn from), the
+other 30 % are differential-evolution moves. Where the posterior is near that
+approximation (a unimodal posterior of a well-identified fit) the draws are nearly
+independent: on the case I posterior of the paper's simulated record the autocorrelation
+time is ~3 steps against ~40-70 for DE alone, about 15 times more effective samples per
+log-posterior evaluation. Where it is not, the DE moves still mix the ensemble, and the
+convergence report shows a low acceptance and a long tau. ``moves="de"`` is DE alone.
+
 Thinning: ``thin="auto"`` keeps every k-th step after the burn-in with
 k = max(1, floor(min_i tau_i / 2)), tau_i the integrated autocorrelation time of
 parameter i on the unthinned kept chain: at least two draws per autocorrelation time of
@@ -32,6 +42,7 @@ from bayeslat.errors import ModelError
 from bayeslat.inference.arviz_io import bulk_ess
 from bayeslat.inference.checkpoint import Checkpoint, StopRequest, run_identity
 from bayeslat.inference.posterior import Posterior, PosteriorResult
+from bayeslat.names import DEFAULT_MOVES, DEFAULT_STEPS, SAMPLER_MOVES
 
 #: chains shorter than this many integrated autocorrelation times are flagged: below
 #: about 50 tau the estimate of tau itself is unreliable (emcee's autocorrelation guide)
@@ -47,8 +58,6 @@ CHECKPOINT_EVERY = 100
 #: the rule of ``thin="auto"`` (module docstring), as the settings record it
 AUTO_THIN_RULE = "max(1, floor(min tau / 2)), tau per parameter on the unthinned kept chain"
 
-
-MOVES = ("de", "stretch", "independence")
 #: degrees of freedom of the independence proposal's multivariate t
 INDEPENDENCE_DOF = 10.0
 #: share of the steps the independence proposal takes in ``moves="independence"``
@@ -66,12 +75,10 @@ def _moves(name: str, posterior: Posterior):
         return _de_mixture()
     if name == "stretch":
         return None
-    if name == "independence":
-        mean, cov = gaussian_approximation(posterior)
-        rest = 1.0 - INDEPENDENCE_SHARE
-        return [(independence_move(mean, cov), INDEPENDENCE_SHARE)] + \
-            [(move, rest * weight) for move, weight in _de_mixture()]
-    raise ModelError(f"unknown moves '{name}'; expected one of {', '.join(MOVES)}")
+    mean, cov = gaussian_approximation(posterior)
+    rest = 1.0 - INDEPENDENCE_SHARE
+    return [(independence_move(mean, cov), INDEPENDENCE_SHARE)] + \
+        [(move, rest * weight) for move, weight in _de_mixture()]
 
 
 def independence_move(mean: np.ndarray, cov: np.ndarray,
@@ -96,7 +103,8 @@ def independence_move(mean: np.ndarray, cov: np.ndarray,
         factor = np.linalg.cholesky(np.asarray(cov, float))
     except np.linalg.LinAlgError as exc:
         raise ModelError("the MLE's covariance is not positive definite: the independence "
-                         "proposal needs one (use moves='de')") from exc
+                         "proposal needs one (use moves='de'; on the command line "
+                         "--moves de)") from exc
     d, dof = mean.size, float(dof)
 
     def log_q(x):
@@ -118,8 +126,9 @@ def default_walkers(n: int) -> int:
     return w + (w % 2)
 
 
-def sample(posterior: Posterior, *, walkers: int | None = None, steps: int = 5000,
-           burn: int = 1000, thin: int | str = 1, seed: int = 0, moves: str = "de",
+def sample(posterior: Posterior, *, walkers: int | None = None, steps: int | None = None,
+           burn: int | None = None, thin: int | str = 1, seed: int = 0,
+           moves: str = DEFAULT_MOVES,
            init_scale: float = 1.0, progress: bool = False,
            backend_path: str | Path | None = None, resume: bool = False,
            force: bool = False, checkpoint_every: int = CHECKPOINT_EVERY) -> PosteriorResult:
@@ -131,25 +140,29 @@ def sample(posterior: Posterior, *, walkers: int | None = None, steps: int = 500
         The log posterior (its ``log_prob`` is called with batches of walkers).
     walkers : int, optional
         Ensemble size; default :func:`default_walkers` (4 per parameter, at least 32).
-    steps : int
-        Total steps per walker, burn-in included.
-    burn : int
-        Steps discarded at the start.
+    steps : int, optional
+        Total steps per walker, burn-in included; default ``DEFAULT_STEPS[moves]`` (1000
+        for ``"independence"``, 5000 for the others: 50 autocorrelation times or more of
+        a near-Gaussian posterior after the burn-in).
+    burn : int, optional
+        Steps discarded at the start; default a fifth of ``steps``.
     thin : int or "auto"
         Keep every ``thin``-th step after the burn-in; ``"auto"``: the rule of the module
         docstring (``AUTO_THIN_RULE``).
     seed : int
         Seeds both the starting ball and emcee's generator (through the supported
         ``emcee.State(random_state=...)``): the same seed gives a bitwise-identical chain.
-    moves : {"de", "stretch", "independence"}
-        ``"de"`` (default): 80 % DEMove + 20 % DESnookerMove, ~2.5x shorter
-        autocorrelation than the stretch move on these posteriors; ``"stretch"``:
-        emcee's default affine-invariant stretch move; ``"independence"``: 70 % of the
-        steps an independence proposal from a multivariate t (10 degrees of freedom)
-        around the MLE with its covariance (:func:`independence_move`), 30 % the DE
-        mixture. On near-Gaussian posteriors (the simulated 120 s records of the paper
-        at 5 % noise) it accepts ~60 % and gives tau ~3 steps, against 50-80 for
-        ``"de"``.
+    moves : {"independence", "de", "stretch"}
+        ``"independence"`` (default, ``DEFAULT_MOVES``): 70 % of the steps an
+        independence proposal from a multivariate t (10 degrees of freedom) around the
+        MLE with its covariance (:func:`independence_move`), 30 % the DE mixture. On
+        near-Gaussian posteriors (the paper's simulated records at 5 % noise) it accepts
+        ~60 % and gives tau ~3 steps, against 40-80 for ``"de"``; a posterior far from
+        the MLE's Gaussian approximation still mixes through the DE share, and shows as
+        a low acceptance and a long tau. ``"de"``: 80 % DEMove + 20 % DESnookerMove,
+        ~2.5x shorter autocorrelation than the stretch move on these posteriors, and no
+        use of the MLE's covariance beyond the starting ball; ``"stretch"``: emcee's
+        default affine-invariant stretch move.
     init_scale : float
         The starting ball is N(MLE, init_scale^2 * MLE covariance), clipped into the prior
         (parameters without a bound get 1e-4 of their prior width).
@@ -201,9 +214,14 @@ def sample(posterior: Posterior, *, walkers: int | None = None, steps: int = 500
     is what the checkpoint stores, so a resumed run makes the same draws.
     """
     n = posterior.n
+    if moves not in SAMPLER_MOVES:
+        raise ModelError(f"unknown moves '{moves}'; expected one of "
+                         f"{', '.join(SAMPLER_MOVES)}")
     walkers = default_walkers(n) if walkers is None else int(walkers)
     auto_thin = thin == "auto"
-    steps, burn, thin = int(steps), int(burn), 1 if auto_thin else int(thin)
+    steps = DEFAULT_STEPS[moves] if steps is None else int(steps)
+    burn = steps // 5 if burn is None else int(burn)
+    thin = 1 if auto_thin else int(thin)
     checkpoint_every = int(checkpoint_every)
     _check_settings(n, walkers, steps, burn, thin, checkpoint_every)
     seeds = np.random.SeedSequence(seed).spawn(2)
@@ -249,7 +267,7 @@ def sample(posterior: Posterior, *, walkers: int | None = None, steps: int = 500
                 "seed": int(seed), "init_scale": float(init_scale),
                 "backend_path": None if backend_path is None else str(backend_path),
                 "checkpoint_every": checkpoint_every, "resumed_at_step": resumed_at}
-    report = _convergence(posterior, chain, tau, steps - burn, acceptance, burn)
+    report = _convergence(posterior, chain, tau, steps - burn, acceptance, burn, moves)
     return PosteriorResult(posterior=posterior, names=posterior.names, chain=chain,
                            log_prob=log_prob, accepted=moved[kept],
                            acceptance_fraction=acceptance,
@@ -328,7 +346,7 @@ def _starting_ball(posterior: Posterior, walkers: int, scale: float,
     return np.clip(start, posterior.lower + margin, posterior.upper - margin)
 
 
-def _convergence(posterior, chain, tau, n_steps, acceptance, burn) -> dict:
+def _convergence(posterior, chain, tau, n_steps, acceptance, burn, moves) -> dict:
     names = posterior.names
     walkers = chain.shape[1]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -352,8 +370,11 @@ def _convergence(posterior, chain, tau, n_steps, acceptance, burn) -> dict:
                         f"{names[int(np.nanargmax(tau))]})")
     acc_mean, acc_min = float(np.mean(acceptance)), float(np.min(acceptance))
     if acc_mean < MIN_MEAN_ACCEPTANCE:
+        why = ("the posterior is far from the MLE's Gaussian approximation that the "
+               "independence proposal draws from; moves='de' (--moves de) does not use it"
+               if moves == "independence" else "the proposals are too bold for this posterior")
         problems.append(f"mean acceptance fraction {acc_mean:.3f} < {MIN_MEAN_ACCEPTANCE}: "
-                        "the proposals are too bold for this posterior")
+                        f"{why}")
     if acc_min < MIN_WALKER_ACCEPTANCE:
         problems.append(f"walker {int(np.argmin(acceptance))} accepted only {acc_min:.3f} "
                         f"of its proposals (< {MIN_WALKER_ACCEPTANCE}): a stuck walker")
