@@ -477,62 +477,49 @@ def ess_on_one_core(quick: bool = False) -> dict:
     the measured run discards ceil(10 tau) steps (the walkers start from a draw of
     N(MLE, covariance), the posterior's Gaussian approximation, so the burn-in only has
     to forget the difference between the two, which takes a few tau) and keeps
-    max(100 tau, 1.2 x 1000 tau / walkers) steps (quick: only the latter): at least
-    50 tau even if the pilot underestimated tau twofold, so that tau itself is reliable.
+    max(100 tau, 1.2 x 1000 tau / walkers) steps: at least 50 tau even if the pilot
+    underestimated tau twofold, so that tau itself is reliable (quick: 50 tau).
     ESS per parameter = min(arviz bulk ESS, kept steps x walkers / tau); time to 1000 =
     burn-in time + 1000 / (slowest ESS per second of the kept chain). Baselines (not
     quick): the measured run repeated (same seed) on the numpy-solve likelihood
     (``_numpy_solve``), and the same measurement with differential-evolution moves alone
     (``_de``, its own pilot).
     """
-    from bayeslat.inference.posterior import Posterior
+    from bayeslat.inference.posterior import Posterior  # as the sampler: only in the child
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     likelihood, fit_result = case_one()
     posterior = Posterior(likelihood, fit_result)
-    numpy_solve = Posterior(NumpySolveLikelihood(likelihood.model, likelihood.data),
-                            fit_result)
-    out: dict = {}
-    plan = _ess_plan(posterior, DEFAULT_MOVES, quick)
-    out["ess_problem"] = {"case": "I", "parameters": posterior.n,
-                         "frequencies": int(likelihood.data.m),
-                         "noise": "plug-in S (MLE)", "cpus": len(os.sched_getaffinity(0)),
-                         **plan}
-    out.update(_ess_run(posterior, plan, ""))
+    figures, plan = _ess_run(posterior, DEFAULT_MOVES, quick, "")
+    out = {"ess_problem": {"case": "I", "parameters": posterior.n,
+                           "frequencies": int(likelihood.data.m), "noise": "plug-in S (MLE)",
+                           "cpus": len(os.sched_getaffinity(0)), **plan}, **figures}
     if not quick:
-        out.update(_ess_run(numpy_solve, plan, "_numpy_solve"))
-        plan_de = _ess_plan(posterior, "de", quick)
-        out["ess_problem_de"] = plan_de
-        out.update(_ess_run(posterior, plan_de, "_de"))
+        out.update(_ess_run(Posterior(NumpySolveLikelihood(likelihood.model, likelihood.data),
+                                      fit_result), DEFAULT_MOVES, quick, "_numpy_solve",
+                            plan)[0])
+        de, out["ess_problem_de"] = _ess_run(posterior, "de", quick, "_de")
+        out.update(de)
     return out
 
 
-def _ess_plan(posterior, moves: str, quick: bool) -> dict:
-    """Walkers (the default), burn-in and kept steps of the measured run with ``moves``,
-    from a pilot run (see :func:`ess_on_one_core`)."""
-    from bayeslat.inference.sampler import sample
+def _ess_run(posterior, moves: str, quick: bool, label: str, plan: dict | None = None):
+    """The measured run with ``moves`` and the default walkers, its burn-in and kept steps
+    from ``plan`` or else from a pilot run (see :func:`ess_on_one_core`): the figures under
+    keys with ``label``, and the plan."""
+    from bayeslat.inference.sampler import sample  # emcee and arviz: only in the child
 
-    pilot = sample(posterior, steps=300 if quick else 1000, burn=100 if quick else 300,
-                   seed=11, moves=moves)
-    tau = float(np.nanmax(pilot.autocorr_time))
-    walkers = int(pilot.settings["walkers"])
-    kept = math.ceil(1.2 * 1000 * tau / walkers)
-    if not quick:
-        kept = max(kept, math.ceil(100 * tau))
-    return {"moves": moves, "walkers": walkers, "pilot_tau_max": tau,
-            "burn": math.ceil(10 * tau), "kept_steps": kept}
-
-
-def _ess_run(posterior, plan: dict, label: str) -> dict:
-    """The measured run of ``plan``, and its seconds to 1000 effective samples (wall and
-    CPU), under keys with ``label``."""
-    from bayeslat.inference.sampler import sample
-
+    if plan is None:
+        pilot = sample(posterior, steps=300 if quick else 1000, burn=100 if quick else 300,
+                       seed=11, moves=moves)
+        tau, walkers = float(np.nanmax(pilot.autocorr_time)), int(pilot.settings["walkers"])
+        plan = {"moves": moves, "walkers": walkers, "pilot_tau_max": tau,
+                "burn": math.ceil(10 * tau),
+                "kept_steps": math.ceil(max(1.2 * 1000 / walkers, 50 if quick else 100) * tau)}
     burn, kept = plan["burn"], plan["kept_steps"]
     cpu0 = time.process_time()
-    res = sample(posterior, walkers=plan["walkers"], steps=burn + kept, burn=burn, seed=12,
-                 moves=plan["moves"])
+    res = sample(posterior, steps=burn + kept, burn=burn, seed=12, moves=moves)
     cpu = time.process_time() - cpu0
     ess = np.minimum(res.ess, res.ess_tau)
     out: dict = {}
@@ -546,7 +533,7 @@ def _ess_run(posterior, plan: dict, label: str) -> dict:
         "tau_max": float(np.nanmax(res.autocorr_time)),
         "mean_acceptance": float(np.mean(res.acceptance_fraction)),
         "converged": bool(res.converged), "warnings": list(res.warnings)}
-    return out
+    return out, plan
 
 
 # ----------------------------------------------------------------------------- memory

@@ -190,9 +190,10 @@ def _interrupting(posterior, after_calls, how):
     return clone, calls
 
 
-# emcee evaluates the initial ensemble once, then halves (DE) or quarters (snooker) of it
-# at every step: call 100 falls in step 42, inside the third chunk of 20
-AT_CALL = 100
+# emcee evaluates the initial ensemble once, then at every step the whole of it (the
+# default moves' independence proposal), halves (DE) or quarters (snooker): with this
+# seed call 70 falls in step 46, inside the third chunk of 20
+AT_CALL = 70
 
 
 def test_sigint_stores_the_step_under_way_and_resume_finishes_the_chain(posterior, straight,
