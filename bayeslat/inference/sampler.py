@@ -14,7 +14,7 @@ posterior's Gaussian approximation, the same one the starting ball is drawn from
 other 30 % are differential-evolution moves. Where the posterior is near that
 approximation (a unimodal posterior of a well-identified fit) the draws are nearly
 independent: on the case I posterior of the paper's simulated record the autocorrelation
-time is ~3 steps against ~40-70 for DE alone, about 15 times more effective samples per
+time is ~3 steps against ~40-70 for DE alone, some 20 times more effective samples per
 log-posterior evaluation. Where it is not, the DE moves still mix the ensemble, and the
 convergence report shows a low acceptance and a long tau. ``moves="de"`` is DE alone.
 
@@ -128,8 +128,7 @@ def default_walkers(n: int) -> int:
 
 def sample(posterior: Posterior, *, walkers: int | None = None, steps: int | None = None,
            burn: int | None = None, thin: int | str = 1, seed: int = 0,
-           moves: str = DEFAULT_MOVES,
-           init_scale: float = 1.0, progress: bool = False,
+           moves: str = DEFAULT_MOVES, init_scale: float = 1.0, progress: bool = False,
            backend_path: str | Path | None = None, resume: bool = False,
            force: bool = False, checkpoint_every: int = CHECKPOINT_EVERY) -> PosteriorResult:
     """Sample a posterior with emcee and report convergence.
