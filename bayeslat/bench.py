@@ -82,9 +82,9 @@ CASE_I = {"aircraft": "navion-sweep30", "duration": 60.0, "band": (0.1, 10.5),
           "noise": 0.05, "seed": 7, "input": "paper"}
 SIDPAC_FDOE_REFERENCE_S = 2.7
 SIDPAC_FDOE_PROCESS_REFERENCE_S = 2.87
-TARGETS = {"loglike_evals_per_s": 10000.0, "loglike_speedup_vs_loop": 30.0,
-           "twin_otter_mle_s": 0.25, "ess1000_s": 60.0, "exponent_frequencies": 1.15,
-           "exponent_walkers": 1.15, "process_noise_cost_ratio": 2.0,
+TARGETS = {"loglike_evals_per_s": 80000.0, "loglike_speedup_vs_loop": 30.0,
+           "twin_otter_mle_s": 0.25, "ess1000_s": 3.0, "exponent_frequencies": 1.1,
+           "exponent_walkers": 1.1, "process_noise_cost_ratio": 2.0,
            "twin_otter_process_s": 0.25}
 
 
