@@ -38,7 +38,8 @@ from bayeslat.errors import ModelError
 from bayeslat.inference.joint import JointLikelihood, fit_joint
 from bayeslat.inference.joint_noise import noise_likelihood, white_state
 from bayeslat.inference.likelihood import Likelihood, information
-from bayeslat.inference.mle import FitResult, equation_error_start, fit, grid_corrected
+from bayeslat.inference.grid_bounds import grid_corrected
+from bayeslat.inference.mle import FitResult, equation_error_start, fit
 from bayeslat.inference.process_noise import NoiseState, ProcessNoiseLikelihood
 from bayeslat.names import PROCESS_NOISE_MODES
 

@@ -181,7 +181,7 @@ class JointLikelihood(ParameterVector):
     def grid_blocks(self, J: np.ndarray, S: np.ndarray) -> list:
         """Each segment's (J_s, S_s, data_s) cut from the side-by-side sensitivities
         (m, 5 N, n) and spectra (m, 5 N, 5 N): its rows and its five outputs, J_s in the
-        joint vector's columns (:func:`bayeslat.inference.mle.grid_corrected`)."""
+        joint vector's columns (:func:`bayeslat.inference.grid_bounds.grid_corrected`)."""
         return [(J[:ms, 5 * s:5 * s + 5], S[:ms, 5 * s:5 * s + 5, 5 * s:5 * s + 5], seg.data)
                 for s, (ms, seg) in enumerate(zip(self._m, self.segments))]
 

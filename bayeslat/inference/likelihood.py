@@ -239,7 +239,7 @@ class Likelihood(ParameterVector):
 
     def grid_blocks(self, J: np.ndarray, S: np.ndarray) -> list:
         """[(J, S, data)]: the record's sensitivities (m, 5, n) and spectra (m, 5, 5) with
-        its grid, as :func:`bayeslat.inference.mle.grid_corrected` takes them."""
+        its grid, as :func:`bayeslat.inference.grid_bounds.grid_corrected` takes them."""
         return [(J, S, self.data)]
 
     def stacked_spectra(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bayeslat.inference.grid_bounds import independent_covariance, sandwich_covariance
+from bayeslat.inference.grid_bounds import grid_corrected
 from bayeslat.inference.likelihood import Likelihood, information, score
 from bayeslat.inference.priors import GaussianPenalty, describe_priors
 from bayeslat.inference.summary import parameter_table
@@ -206,33 +206,6 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         crb_coloured=crb_col, recommended=recommended, bound_method=method, limits=(lo, hi),
         priors=priors,
         information={"fisher": F, "curvature": F, "recommended_covariance": recommended_cov})
-
-
-def grid_corrected(cov: np.ndarray, blocks, method: str) -> tuple[np.ndarray, str]:
-    """``cov`` (the covariance the bins' independence gives) corrected for the grid's bin
-    correlation by the sandwich factors (unchanged on the natural grid), and the sentence
-    that says how it was formed. ``blocks``: (J, S, data) of each record (one, or each
-    maneuver of a joint fit: ``grid_blocks`` of the likelihood), J in the columns of
-    ``cov``."""
-    zoomed = [(np.min(np.diff(data.omega)), 2 * math.pi / data.duration)
-              for _, _, data in blocks
-              if not data.natural and data.m > 1
-              and np.min(np.diff(data.omega)) < 0.99 * 2 * math.pi / data.duration]
-    if not zoomed:
-        return cov, method + ", natural grid 2 pi k/T (bins independent)"
-    informative = np.isfinite(np.diag(cov))
-    grids = [(J, S, data.omega, data.duration) for J, S, data in blocks]
-    sandwich = sandwich_covariance(grids, informative)
-    plain = independent_covariance(grids, informative)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        factors = np.sqrt(np.clip(np.diag(sandwich), 0, None) / np.diag(plain))
-    factors = np.where(np.isfinite(factors), factors, 1.0)
-    corrected = cov * np.outer(factors, factors)
-    spacing, natural = min(zoomed)
-    return corrected, (
-        method + f", corrected for the correlation of bins on the {spacing:.4g} rad/s grid "
-        f"(finer than 2 pi/T = {natural:.4g} rad/s; sandwich factors "
-        f"{np.min(factors[informative]):.2f}-{np.max(factors[informative]):.2f})")
 
 
 def _at_optimum(J: np.ndarray, v: np.ndarray, S: np.ndarray, step_tol: float,
