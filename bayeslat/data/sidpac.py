@@ -16,13 +16,13 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-import scipy.io
 
 from bayeslat.aircraft import FT, Aircraft
 from bayeslat.data.channels import (CHANNELS, SPEED, UNIT_FACTORS, parse_assignments,
                                     to_channels, unit_key)
 from bayeslat.data.condition import CONDITION, DEG, PSF, aircraft_from_flight_data
-from bayeslat.data.record import FlightData, check_file, one_line, printable, validate
+from bayeslat.data.matfile import read_mat
+from bayeslat.data.record import FlightData, check_file, printable, validate
 from bayeslat.errors import DataError
 
 #: column (1-based) -> (SIDPAC label, SIDPAC unit) of every column read, checked on load
@@ -61,7 +61,7 @@ def read_sidpac(path: str | Path, *, columns: Mapping[str, str] | str | None = N
         If the file is missing, not MATLAB, holds neither layout, or its reader refuses it.
     """
     path = check_file(path)
-    mat = _loadmat(path)
+    mat = read_mat(path)
     if _fdata_name(mat, str(path)) is not None:
         if columns or units:
             raise DataError(f"{path}: --columns/--units do not apply to a SIDPAC fdata file "
@@ -112,7 +112,7 @@ def load_twin_otter(path: str | Path) -> tuple[FlightData, Aircraft]:
         :func:`validate`.
     """
     path = check_file(path)
-    return _from_fdata(path, _loadmat(path))
+    return _from_fdata(path, read_mat(path))
 
 
 def read_sidpac_tzu(path: str | Path, *, columns: Mapping[str, str] | str | None = None,
@@ -139,7 +139,7 @@ def read_sidpac_tzu(path: str | Path, *, columns: Mapping[str, str] | str | None
     units = parse_assignments(units, "--units")
     path = check_file(path)
     source = str(path)
-    mat = _loadmat(path) if mat is None else mat
+    mat = read_mat(path) if mat is None else mat
     labels, values = [], []
     n = None
     for array, names in (("z", "outputs"), ("u", "inputs")):
@@ -186,14 +186,6 @@ def read_sidpac_tzu(path: str | Path, *, columns: Mapping[str, str] | str | None
     data = FlightData.from_columns(channels, metadata, source)
     validate(data, source)
     return data
-
-
-def _loadmat(path: Path) -> dict:
-    try:
-        return scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
-    except Exception as exc:  # scipy raises ValueError, TypeError, OSError... for bad files
-        raise DataError(f"{path}: not a readable MATLAB file ({one_line(exc)}); expected a "
-                        "SIDPAC flight-data .mat file") from None
 
 
 def _fdata_name(mat: dict, source: str) -> str | None:
