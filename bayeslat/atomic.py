@@ -9,7 +9,6 @@ and never damages the file it was about to overwrite.
 from __future__ import annotations
 
 import os
-import secrets
 from pathlib import Path
 from typing import Callable
 
@@ -78,7 +77,9 @@ def atomic_write(path: str | Path, write_fn: Callable[[Path], object], *, force:
         As :func:`check_writable`.
     """
     path = check_writable(path, force)
-    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(6)}.tmp{path.suffix}")
+    # os.urandom as secrets.token_hex does it: importing secrets (hashlib, hmac) would add
+    # a few milliseconds to the start-up of every command that writes
+    tmp = path.with_name(f".{path.stem}.{os.urandom(6).hex()}.tmp{path.suffix}")
     # O_EXCL: never reuse someone else's file; mode 0o666 lets the umask decide permissions.
     os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     try:

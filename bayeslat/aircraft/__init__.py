@@ -9,7 +9,6 @@ docstring and in docs/model.md section 4); nothing is typed in twice.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -467,6 +466,8 @@ def load_aircraft(name_or_path: str | Path) -> Aircraft:
         except (OSError, UnicodeDecodeError) as exc:
             raise AircraftError(f"{path}: cannot read aircraft file ({exc})") from None
         file = str(path)
+    import tomllib  # only airplane files need the TOML parser, not every start-up
+
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

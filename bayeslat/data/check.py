@@ -48,7 +48,7 @@ from typing import Sequence
 
 import numpy as np
 from bayeslat.aircraft import Aircraft
-from bayeslat.data.record import UNITS, FlightData
+from bayeslat.data.record import UNITS, FlightData, median
 from bayeslat.data.spline import spline_values
 from bayeslat.errors import DataError
 from bayeslat.names import OUTPUT_NAMES
@@ -355,7 +355,7 @@ def _gauged(offsets, cov, tolerance):
     if not np.all(np.isfinite(offsets)):
         return np.zeros_like(offsets), np.full_like(offsets, np.inf)
     sd = np.sqrt(np.diag(cov))
-    centred = offsets - np.median(offsets)
+    centred = offsets - median(offsets)
     agree = np.abs(centred) <= np.maximum(SIGNIFICANCE * sd, tolerance)
     weights = np.where(agree, 1.0, 0.0)
     weights /= weights.sum()

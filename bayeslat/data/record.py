@@ -197,17 +197,18 @@ def _check_time(t: np.ndarray, source: str) -> None:
         else:
             what = f"time goes backwards ({t[k + 1]:.6g} s after {t[k]:.6g} s at row {k + 1})"
         raise DataError(f"{source}: column 't' row {k + 2}: {what}; expected strictly increasing time")
-    median = np.median(step)
-    gap = step > GAP_STEPS * median
+    median_step = median(step)
+    gap = step > GAP_STEPS * median_step
     edges = np.concatenate([[0], np.flatnonzero(gap) + 1, [t.size]])
     for first, end in zip(edges[:-1], edges[1:]):
         _check_segment(t, first, end, source, segmented=bool(gap.any()))
-    off = (np.abs(step - median) > UNIFORM_TOLERANCE * median) & ~gap
+    off = (np.abs(step - median_step) > UNIFORM_TOLERANCE * median_step) & ~gap
     if off.any():
         k = np.flatnonzero(off)[0]
         raise DataError(f"{source}: column 't' row {k + 2}: step {step[k]:.6g} s differs from the "
-                        f"median step {median:.6g} s by {abs(step[k] / median - 1):.1%}; expected "
-                        f"uniform sampling (every step within {UNIFORM_TOLERANCE:.0%} of the median)")
+                        f"median step {median_step:.6g} s by "
+                        f"{abs(step[k] / median_step - 1):.1%}; expected uniform sampling "
+                        f"(every step within {UNIFORM_TOLERANCE:.0%} of the median)")
 
 
 def _check_segment(t: np.ndarray, first: int, end: int, source: str, segmented: bool) -> None:
@@ -227,7 +228,7 @@ def _check_segment(t: np.ndarray, first: int, end: int, source: str, segmented: 
 def gap_rows(t: np.ndarray) -> np.ndarray:
     """Indices k whose step t[k] -> t[k+1] is a gap (longer than ``GAP_STEPS`` median steps)."""
     step = np.diff(np.asarray(t, float))
-    return np.flatnonzero(step > GAP_STEPS * np.median(step)) if step.size else np.zeros(0, int)
+    return np.flatnonzero(step > GAP_STEPS * median(step)) if step.size else np.zeros(0, int)
 
 
 def split_at_gaps(data: FlightData) -> list[FlightData]:
@@ -308,6 +309,16 @@ def check_file(path: str | Path) -> Path:
         raise DataError(f"{path}: file is empty; expected a flight-data file with columns "
                         f"{', '.join(REQUIRED_COLUMNS)}")
     return path
+
+
+def median(values: np.ndarray) -> float:
+    """The median of finite ``values``, equal to ``np.median``'s: the middle value, or the
+    mean of the two middle values. ``np.median`` imports numpy.ma for its NaN check, a
+    tenth of numpy's own import on the start-up of every command that reads data."""
+    values = np.asarray(values, dtype=float).ravel()
+    low, high = (values.size - 1) // 2, values.size // 2
+    middle = np.partition(values, [low, high])
+    return float((middle[low] + middle[high]) / 2)
 
 
 def printable(text: str) -> str:

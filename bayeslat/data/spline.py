@@ -91,10 +91,9 @@ def _tridiagonal(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
                          (diag[0] * rhs[1] - lower[1] * rhs[0]) / det])
     # even rows keep; odd rows are eliminated. Pad with a neutral row so every even row
     # has an odd neighbour on both sides.
-    pad = [(0, 1)] + [(0, 0)] * (diag.ndim - 1)
     if n % 2 == 0:
-        lower_p, upper_p = np.pad(lower, pad), np.pad(upper, pad)
-        diag_p, rhs_p = np.pad(diag, pad, constant_values=1.0), np.pad(rhs, pad)
+        lower_p, upper_p, rhs_p = (_one_more_row(a, 0.0) for a in (lower, upper, rhs))
+        diag_p = _one_more_row(diag, 1.0)
     else:
         lower_p, upper_p, diag_p, rhs_p = lower, upper, diag, rhs
     e = slice(0, None, 2)
@@ -117,3 +116,12 @@ def _tridiagonal(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
     x[e] = x_even
     x[1::2] = (rhs_p[1::2] - lower_p[1::2] * x_even[:-1] - upper_p[1::2] * x_even[1:]) / diag_p[1::2]
     return x[:n]
+
+
+def _one_more_row(a: np.ndarray, value: float) -> np.ndarray:
+    """``a`` with a last row of ``value`` appended along axis 0 (as ``np.pad`` would, at a
+    twentieth of its cost: the cyclic reduction pads at every level of every spline)."""
+    out = np.empty((a.shape[0] + 1,) + a.shape[1:], dtype=a.dtype)
+    out[:-1] = a
+    out[-1] = value
+    return out
