@@ -111,12 +111,11 @@ def _element(order, kind, payload, small_ok=True):
     return struct.pack(order + "II", kind, len(payload)) + payload + b"\0" * (-len(payload) % 8)
 
 
-def _double_matrix(order, name, array, compress):
-    dims = array.shape
-    body = (_element(order, 6, struct.pack(order + "II", 6, 0))           # class double
+def _matrix(order, mclass, dims, name, data, compress):
+    """One variable: array flags (class), dimensions, name, then the ``data`` elements."""
+    body = (_element(order, 6, struct.pack(order + "II", mclass, 0))
             + _element(order, 5, struct.pack(order + f"{len(dims)}i", *dims))
-            + _element(order, 1, name.encode())
-            + _element(order, 9, array.astype(order + "f8").tobytes(order="F")))
+            + _element(order, 1, name.encode()) + data)
     matrix = struct.pack(order + "II", 14, len(body)) + body
     if not compress:
         return matrix
@@ -124,10 +123,23 @@ def _double_matrix(order, name, array, compress):
     return struct.pack(order + "II", 15, len(packed)) + packed
 
 
-def _built_file(order, variables, compress=False):
+def _double_matrix(order, name, array, compress):
+    data = _element(order, 9, array.astype(order + "f8").tobytes(order="F"))
+    return _matrix(order, 6, array.shape, name, data, compress)
+
+
+def _char_matrix(order, name, rows, compress):
+    """Rows of equal length as MATLAB -v6 writes char: miUINT16 code units, column-major."""
+    codes = np.array([[ord(c) for c in row] for row in rows], dtype=order + "u2")
+    data = _element(order, 4, codes.tobytes(order="F"))
+    return _matrix(order, 4, codes.shape, name, data, compress)
+
+
+def _built_file(order, variables, compress=False, chars=None):
     header = b"MATLAB 5.0 MAT-file, built by a test".ljust(116) + b"\0" * 8
     header += struct.pack(order + "H", 0x0100) + (b"IM" if order == "<" else b"MI")
-    return header + b"".join(_double_matrix(order, n, a, compress) for n, a in variables.items())
+    return (header + b"".join(_double_matrix(order, n, a, compress) for n, a in variables.items())
+            + b"".join(_char_matrix(order, n, r, compress) for n, r in (chars or {}).items()))
 
 
 @pytest.mark.parametrize("compress", [False, True], ids=["plain", "zlib"])
@@ -136,14 +148,27 @@ def test_byte_built_files_of_either_byte_order(tmp_path, order, compress):
     x = np.arange(6.0).reshape(2, 3) - 2.5
     cube = np.arange(24.0).reshape(2, 3, 4)
     path = tmp_path / "built.mat"
+    chars = {"varlab": ["  time ", "  beta ", "  p    "], "name": ["Twin Otter"]}
     path.write_bytes(_built_file(order, {"x": x, "dt": np.array([[0.02]]), "cube": cube},
-                                 compress))
+                                 compress, chars))
     mat = read_mat(path)
     np.testing.assert_array_equal(mat["x"], x)
     np.testing.assert_array_equal(mat["cube"], cube)
     assert mat["dt"] == 0.02 and isinstance(mat["dt"], float)
     assert mat["x"].dtype == np.float64 and mat["x"].dtype.isnative
+    assert mat["varlab"].tolist() == chars["varlab"] and mat["name"] == "Twin Otter"
     _assert_reads_as_scipy(path)
+
+
+def test_sixteen_bit_characters_are_utf16_code_units(tmp_path):
+    """MATLAB's char is UTF-16; scipy keeps only the low byte of each, so the reference here
+    is the text itself."""
+    path = tmp_path / "greek.mat"
+    path.write_bytes(_built_file("<", {}, chars={"label": ["\u03b2 (\u00b0)"],
+                                                 "rows": ["\u03b1\u03b2", "p\u00b2"]}))
+    mat = read_mat(path)
+    assert mat["label"] == "\u03b2 (\u00b0)"
+    assert mat["rows"].tolist() == ["\u03b1\u03b2", "p\u00b2"]
 
 
 # ------------------------------------------------------------------- refused or handed on

@@ -186,6 +186,14 @@ class _Elements:
                              f"{dtype.itemsize}-byte values")
         return np.frombuffer(data, dtype).astype(dtype.newbyteorder("="))
 
+    def integers(self, what: str) -> tuple[int, ...]:
+        """The next element of 32-bit integers (array flags, dimensions) as Python ints."""
+        kind, data = self.next()
+        if kind not in (5, 6) or len(data) % 4:
+            raise _Malformed(f"data type {kind} of {len(data)} bytes for {what}; expected "
+                             "32-bit integers")
+        return struct.unpack(f"{self.order}{len(data) // 4}{'i' if kind == 5 else 'I'}", data)
+
     def text(self, what: str) -> str:
         """The next element as text (names: ASCII, in miINT8 or, in some files, miUTF8)."""
         kind, data = self.next()
@@ -199,13 +207,13 @@ def _matrix(data: memoryview, order: str) -> tuple[str, object]:
     if not len(data):
         return "", np.array([])  # an empty matrix, as a cell or a field may hold
     elements = _Elements(data, order)
-    flags = elements.numbers("the array flags")
-    if flags.size != 2:
-        raise _Malformed(f"{flags.size} words of array flags; expected 2")
-    mclass, complex_ = int(flags[0]) & 0xFF, bool(int(flags[0]) >> 11 & 1)
+    flags = elements.integers("the array flags")
+    if len(flags) != 2:
+        raise _Malformed(f"{len(flags)} words of array flags; expected 2")
+    mclass, complex_ = flags[0] & 0xFF, bool(flags[0] >> 11 & 1)
     if mclass in _HANDED_TO_SCIPY:
         raise _ForScipy(_HANDED_TO_SCIPY[mclass])
-    dims = tuple(int(n) for n in elements.numbers("the dimensions"))
+    dims = elements.integers("the dimensions")
     if len(dims) < 2 or min(dims) < 0:
         raise _Malformed(f"dimensions {dims}; expected two or more sizes >= 0")
     name = elements.text("the name of an array")
@@ -218,7 +226,7 @@ def _matrix(data: memoryview, order: str) -> tuple[str, object]:
             value.imag = imaginary
         return name, _squeeze(value.reshape(dims, order="F"))
     if mclass == _CHAR:
-        return name, _squeeze(_strings(elements, dims, size, name))
+        return name, _strings(elements, dims, size, name)
     if mclass == _CELL:
         if 8 * size > elements.left():  # each cell is an element of 8 bytes or more
             raise _Malformed(f"'{name}' claims {size} cells in {elements.left()} bytes")
@@ -227,12 +235,11 @@ def _matrix(data: memoryview, order: str) -> tuple[str, object]:
             cells[i] = _member(elements, name)
         return name, _squeeze(cells.reshape(dims, order="F"))
     if mclass == _STRUCT:
-        width = elements.numbers("the field-name length")
-        if width.size != 1 or width[0] <= 0:
-            raise _Malformed(f"field-name length {width.tolist()} of '{name}'")
+        width = elements.integers("the field-name length")
+        if len(width) != 1 or width[0] <= 0:
+            raise _Malformed(f"field-name length {list(width)} of '{name}'")
         names = elements.text(f"the field names of '{name}'")
-        fields = [names[i:i + int(width[0])].split("\0")[0]
-                  for i in range(0, len(names), int(width[0]))]
+        fields = [names[i:i + width[0]].split("\0")[0] for i in range(0, len(names), width[0])]
         if 8 * size * len(fields) > elements.left():
             raise _Malformed(f"'{name}' claims {size} x {len(fields)} fields in "
                              f"{elements.left()} bytes")
@@ -257,26 +264,30 @@ def _sized(values: np.ndarray, size: int, name: str) -> np.ndarray:
     return values
 
 
-def _strings(elements: _Elements, dims: tuple[int, ...], size: int, name: str) -> np.ndarray:
-    """A char array as strings along its last dimension (trailing NULs dropped by numpy)."""
+def _strings(elements: _Elements, dims: tuple[int, ...], size: int, name: str) -> object:
+    """A char array as scipy gives it: strings along its last dimension (trailing NULs
+    dropped, as numpy drops them), squeezed; a single row is one ``str``."""
     kind, data = elements.next()
     endian = "le" if elements.order == "<" else "be"
     if not size:
         return np.empty(0, dtype="U1")  # scipy's too, but for a 0 x N array's 'UN'
     if not len(data):
         raise _ForScipy("characters without data")  # scipy takes them for blanks
-    if kind == 4:  # miUINT16: UTF-16 code units
-        chars = np.frombuffer(data, elements.order + "u2").astype(np.uint32).view("U1")
+    if kind == 4:  # miUINT16: UTF-16 code units, a character each
+        codes = np.frombuffer(data, elements.order + "u2").astype(np.uint32)
+        text = "".join(codes.view("U1").tolist())
     elif kind in (1, 2, _UTF8, _UTF16, _UTF32):
         codec = {1: "ascii", 2: "ascii", _UTF8: "utf-8", _UTF16: f"utf-16-{endian}",
                  _UTF32: f"utf-32-{endian}"}[kind]
         text = bytes(data).decode(codec, "replace")
-        chars = np.array(list(text), dtype="U1") if text else np.empty(0, "U1")
     else:
         raise _Malformed(f"data type {kind} for the characters of '{name}'")
-    chars = _sized(chars, size, name)
-    rows = np.ascontiguousarray(chars.reshape(dims, order="F"))
-    return rows.view(f"U{dims[-1]}").reshape(dims[:-1])
+    if len(text) != size:
+        raise _Malformed(f"'{name}' holds {len(text)} characters for {size} elements")
+    if size == dims[-1]:  # one row
+        return text.rstrip("\0")
+    chars = np.array(list(text), dtype="U1").reshape(dims, order="F")
+    return _squeeze(np.ascontiguousarray(chars).view(f"U{dims[-1]}").reshape(dims[:-1]))
 
 
 def _squeeze(array: np.ndarray) -> object:
