@@ -2,8 +2,8 @@
 
 :func:`read_mat` returns the variables of a file as
 ``scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)`` does (without its
-``__header__``, ``__version__`` and ``__globals__``), in a few milliseconds and without
-importing ``scipy.io``, whose import alone costs about ten times a whole Twin Otter read.
+``__header__``, ``__version__`` and ``__globals__``), without importing ``scipy.io``,
+whose import alone costs many times the reading of a SIDPAC record.
 
 The format: a 128-byte header (116 bytes of text, 8 of subsystem offset, the version
 0x0100 and the characters ``IM`` written as 16-bit words in the file's byte order, so
@@ -20,7 +20,8 @@ scipy with those options: numbers come in the type they are stored in (MATLAB st
 integer-valued double as the smallest integer type holding it), a char array becomes its
 rows as strings (an array of them, or one ``str``), a struct element a :class:`MatStruct`,
 a cell array an object array, and every array is squeezed (a 1 x 1 array becomes a Python
-scalar, an empty one a 1-D empty array). Byte order is the file's; arrays are native.
+scalar, an empty one a 1-D empty array). Files of either byte order are read; arrays come
+in native byte order (scipy's keep the file's).
 Characters stored as 16-bit words are taken as UTF-16 code units (MATLAB's char); scipy
 decodes their low bytes only, which gives the same text wherever it is ASCII.
 
@@ -67,7 +68,7 @@ class MatStruct:
 
 
 class _Malformed(ValueError):
-    """The bytes are not a MAT-file this reader or scipy's can read (the message says why)."""
+    """Not a MAT-file of version 5, or a truncated or corrupt one (the message says why)."""
 
 
 class _ForScipy(Exception):
@@ -99,7 +100,8 @@ def read_mat(path: str | Path) -> dict[str, object]:
 
 
 def _read_with_scipy(path: Path) -> dict[str, object]:
-    # scipy.io costs a tenth of a second of import: only files beyond this reader pay it
+    # scipy.io's import costs more than the rest of an estimate's reading: only the files
+    # beyond this reader pay it
     import scipy.io
 
     try:
@@ -222,7 +224,7 @@ def _matrix(data: memoryview, order: str) -> tuple[str, object]:
         value = _sized(elements.numbers(name or "an array"), size, name)
         if complex_:
             imaginary = _sized(elements.numbers(name or "an array"), size, name)
-            value = value.astype("c8" if value.itemsize == 4 else "c16")
+            value = value.astype("c8" if value.itemsize == 4 else "c16")  # as scipy's
             value.imag = imaginary
         return name, _squeeze(value.reshape(dims, order="F"))
     if mclass == _CHAR:
