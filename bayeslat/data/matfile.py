@@ -5,32 +5,28 @@
 ``__header__``, ``__version__`` and ``__globals__``), without importing ``scipy.io``,
 whose import alone costs many times the reading of a SIDPAC record.
 
-The format: a 128-byte header (116 bytes of text, 8 of subsystem offset, the version
-0x0100 and the characters ``IM`` written as 16-bit words in the file's byte order, so
-``IM`` reads ``MI`` in a big-endian file), then data elements, each an 8-byte tag (type,
-byte count: two uint32) and its data padded to 8 bytes, or a small element of up to 4
-bytes whose count and type share the tag's first word (16 bits each) and whose data fill
-the second. Each variable is an miMATRIX element (array flags and class, dimensions, name,
-then the data by class), or an miCOMPRESSED element holding one zlib-compressed miMATRIX.
-Arrays are stored column-major.
+The format: a 128-byte header (text, subsystem offset, version 0x0100, and ``IM`` written
+as a 16-bit word in the file's byte order), then data elements: an 8-byte tag (type, byte
+count) and the data padded to 8 bytes, or a small element whose count and type share the
+tag's first word and whose up to 4 bytes of data fill the second. A variable is an
+miMATRIX element (array flags with the class, dimensions, name, then the data by class,
+column-major) or an miCOMPRESSED element holding one zlib-compressed miMATRIX.
 
-Read here: numeric classes (double, single, int8..uint64) real and complex, logical (as
-its stored uint8, as scipy gives it), char arrays, cell arrays and structs, nested. As
-scipy with those options: numbers come in the type they are stored in (MATLAB stores an
-integer-valued double as the smallest integer type holding it), a char array becomes its
-rows as strings (an array of them, or one ``str``), a struct element a :class:`MatStruct`,
-a cell array an object array, and every array is squeezed (a 1 x 1 array becomes a Python
-scalar, an empty one a 1-D empty array). Files of either byte order are read; arrays come
-in native byte order (scipy's keep the file's).
-Characters stored as 16-bit words are taken as UTF-16 code units (MATLAB's char); scipy
-decodes their low bytes only, which gives the same text wherever it is ASCII.
+Read here, nested as they come: numeric classes (double, single, int8..uint64) real and
+complex, logical (as its stored uint8), char, cell and struct arrays. As scipy with those
+options, numbers come in the type they are stored in (MATLAB stores an integer-valued
+double in the smallest integer type holding it), a char array becomes its rows as strings,
+a struct element a :class:`MatStruct`, a cell array an object array, and every array is
+squeezed (1 x 1 to a Python scalar, empty to 1-D). Either byte order is read; arrays come
+in native order (scipy's keep the file's). 16-bit characters are UTF-16 code units
+(MATLAB's char); scipy keeps their low bytes, the same text wherever it is ASCII.
 
-Files this reader does not decode, MAT-files of version 4 and variables of class sparse,
-object, function handle or opaque (MATLAB's classdef objects), are passed to scipy's
-reader (imported then): such files read as before, and only they pay its import. A
-MATLAB 7.3 file (HDF5, which scipy does not read either), a truncated file or one that is
-not a MAT-file raises a one-line :class:`~bayeslat.errors.DataError` naming the file and
-what was found.
+What this reader does not decode, MAT-files of version 4 and variables of class sparse,
+object, function handle or opaque (classdef objects), goes to scipy's reader (imported
+then), so that every file read as before still does and only such files pay its import.
+A MATLAB 7.3 file (HDF5, which scipy does not read either), a truncated file or one that
+is not a MAT-file raises a one-line :class:`~bayeslat.errors.DataError` naming the file
+and what was found.
 """
 
 from __future__ import annotations
@@ -62,9 +58,6 @@ class MatStruct:
     def __init__(self, fields: dict[str, object]):
         self._fieldnames = list(fields)
         self.__dict__.update(fields)
-
-    def __repr__(self) -> str:
-        return f"MatStruct({', '.join(self._fieldnames)})"
 
 
 class _Malformed(ValueError):
@@ -133,8 +126,6 @@ def _variables(raw: bytes) -> dict[str, object]:
     while top.left() > 0:
         at = top.pos
         kind, data = top.next()
-        if not len(data):
-            raise _Malformed(f"an empty data element at byte {at}; expected a variable")
         if kind == _COMPRESSED:
             inner = _Elements(memoryview(zlib.decompress(data)), order)
             kind, data = inner.next()
@@ -177,15 +168,15 @@ class _Elements:
         self.pos = start + 8 + (-(-count // 8) * 8 if self.padded else count)
         return word, self.buffer[start + 8:end]
 
-    def numbers(self, what: str) -> np.ndarray:
-        """The next element as a 1-D array of its numbers, in native byte order."""
+    def numbers(self, name: str, size: int) -> np.ndarray:
+        """The next element as a 1-D array of its ``size`` numbers, in native byte order."""
         kind, data = self.next()
         if kind not in _NUMBERS:
-            raise _Malformed(f"data type {kind} for {what}; expected numbers")
+            raise _Malformed(f"data type {kind} for the values of '{name}'; expected numbers")
         dtype = np.dtype(self.order + _NUMBERS[kind])
-        if len(data) % dtype.itemsize:
-            raise _Malformed(f"{len(data)} bytes of {what}, not a whole number of "
-                             f"{dtype.itemsize}-byte values")
+        if len(data) != size * dtype.itemsize:
+            raise _Malformed(f"'{name}' holds {len(data)} bytes for {size} values of "
+                             f"{dtype.itemsize} bytes")
         return np.frombuffer(data, dtype).astype(dtype.newbyteorder("="))
 
     def integers(self, what: str) -> tuple[int, ...]:
@@ -221,9 +212,9 @@ def _matrix(data: memoryview, order: str) -> tuple[str, object]:
     name = elements.text("the name of an array")
     size = math.prod(dims)
     if mclass in _NUMERIC_CLASSES:
-        value = _sized(elements.numbers(name or "an array"), size, name)
+        value = elements.numbers(name, size)
         if complex_:
-            imaginary = _sized(elements.numbers(name or "an array"), size, name)
+            imaginary = elements.numbers(name, size)
             value = value.astype("c8" if value.itemsize == 4 else "c16")  # as scipy's
             value.imag = imaginary
         return name, _squeeze(value.reshape(dims, order="F"))
@@ -258,12 +249,6 @@ def _member(elements: _Elements, parent: str) -> object:
     if kind != _MATRIX:
         raise _Malformed(f"data type {kind} in '{parent}'; expected an array (miMATRIX)")
     return _matrix(data, elements.order)[1]
-
-
-def _sized(values: np.ndarray, size: int, name: str) -> np.ndarray:
-    if values.size != size:
-        raise _Malformed(f"'{name}' holds {values.size} values for {size} elements")
-    return values
 
 
 def _strings(elements: _Elements, dims: tuple[int, ...], size: int, name: str) -> object:
