@@ -87,7 +87,7 @@ def run_tasks(fn: Callable, tasks: Iterable, *, scheduler: str | None = None,
     try:
         if dask:
             return _run_dask(fn, tasks, scheduler, dask_workers, bar)
-        n = processes or _usable_cpus()
+        n = processes or usable_cpus()
         if n == 1 or len(tasks) <= 1:
             return _run_serial(fn, tasks, bar)
         return _run_pool(fn, tasks, min(n, len(tasks)), bar)
@@ -152,7 +152,8 @@ def openblas_controls() -> list[tuple[Callable, Callable]]:
     return found
 
 
-def _usable_cpus() -> int:
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity where the system has one)."""
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1

@@ -209,13 +209,15 @@ def table3(settings: StudySettings = StudySettings(), forms=("paper", "3211"),
 
 
 def bias_decomposition(settings: StudySettings = StudySettings(), case: str = "II",
-                       names=("Cyb", "Cyp", "Clr", "Cnp", "Cnr", "Cyda", "Clda", "Cnda")):
+                       names=("Cyb", "Cyp", "Clr", "Cnp", "Cnr", "Cyda", "Clda", "Cnda"),
+                       clean: FlightData | None = None):
     """Which unsteady term drives each case II/III bias: one lag at a time.
 
     Data are simulated with all steady vortex terms but only ONE of the three time lags
     (sidewash from beta, Eq. 1; aileron sidewash, Eq. 2; aileron downwash, Eq. 3) and
-    fitted with ``case``; the other lags are replaced by their steady values. Returns
-    {variant: {derivative: estimate}} plus "truth".
+    fitted with ``case``; the other lags are replaced by their steady values. ``clean``:
+    the noise-free case I maneuver (:func:`simulate_truth`), the "all lags" data, if
+    already simulated. Returns {variant: {derivative: estimate}} plus "truth".
     """
     ac = load_aircraft(settings.aircraft)
     full = unsteady_forms(ac)
@@ -235,23 +237,26 @@ def bias_decomposition(settings: StudySettings = StudySettings(), case: str = "I
     }
     out = {"truth": {n: ac.derivatives[n] for n in names}}
     for label, forms in variants.items():
-        r = fit_on_forms(settings, forms, case, aircraft=ac)
+        r = fit_on_forms(settings, forms, case, aircraft=ac,
+                         data=clean if forms is full else None)
         out[label] = {n: r.value(n) for n in names}
     return out
 
 
 def fit_on_forms(settings: StudySettings, forms: UnsteadyForms, case: str, *,
-                 input: str | None = None, aircraft=None) -> FitResult:
+                 input: str | None = None, aircraft=None,
+                 data: FlightData | None = None) -> FitResult:
     """Model ``case`` fitted to noise-free case I data simulated with the indicial ``forms``.
 
     The data: :func:`~bayeslat.sim.simulate.simulate_flight` of ``aircraft`` (default the
-    settings') flown with ``input`` (default the settings'); the model: ``case`` built on the
-    same forms (cases II and III see only their steady values), fitted as
-    :func:`estimate_case` does.
+    settings') flown with ``input`` (default the settings'), or ``data`` if that maneuver
+    is already simulated; the model: ``case`` built on the same forms (cases II and III see
+    only their steady values), fitted as :func:`estimate_case` does.
     """
     ac = load_aircraft(settings.aircraft) if aircraft is None else aircraft
-    data = simulate_flight(ac, input=input or settings.input, case="I", forms=forms,
-                           duration=settings.duration, dt=settings.dt)
+    if data is None:
+        data = simulate_flight(ac, input=input or settings.input, case="I", forms=forms,
+                               duration=settings.duration, dt=settings.dt)
     L = Likelihood(LateralModel(ac, case, forms=forms),
                    FrequencyData.from_flight(data, settings.band), noise=settings.noise_form)
     return fit(L, equation_error_start(L))
@@ -354,10 +359,12 @@ def fig7_responses(data: FlightData, fits: list[CaseFit], settings: StudySetting
 def posterior_cases(settings: StudySettings = StudySettings(), *, noise: float = 0.05,
                     seed: int = 1, input: str | None = None, cases=CASES, steps: int = 3000,
                     burn: int = 600, walkers: int | None = None, sampler_seed: int = 0,
-                    moves: str = "de", clean: FlightData | None = None) -> dict:
+                    moves: str = "de", clean: FlightData | None = None,
+                    fits: dict | None = None) -> dict:
     """MLE and posterior of each case on one noisy case I maneuver (same data for all).
 
-    ``moves``: the sampler's moves (:func:`bayeslat.inference.sampler.sample`).
+    ``moves``: the sampler's moves (:func:`bayeslat.inference.sampler.sample`); ``fits``:
+    case -> its MLE on these data (:func:`estimate_case`) where already fitted.
 
     Returns {case: (FitResult, PosteriorResult)} plus "data": the FrequencyData used.
     """
@@ -370,7 +377,7 @@ def posterior_cases(settings: StudySettings = StudySettings(), *, noise: float =
     out: dict = {"data": fdata}
     for case in cases:
         L = Likelihood(LateralModel(settings.aircraft, case), fdata, noise=settings.noise_form)
-        mle = fit(L, equation_error_start(L))
+        mle = fits[case] if fits and case in fits else fit(L, equation_error_start(L))
         post = sample(Posterior(L, mle), steps=steps, burn=burn, walkers=walkers,
                       seed=sampler_seed, moves=moves)
         out[case] = (mle, post)

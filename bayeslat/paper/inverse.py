@@ -26,7 +26,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 from scipy.integrate import quad
-from scipy.optimize import minimize
+from scipy.optimize import least_squares
 from scipy.stats import spearmanr
 
 from bayeslat.aero.forms import UnsteadyForms
@@ -41,6 +41,8 @@ PHYSICAL = (1.0, 1.0, 1.0)
 #: the paper's case II/III estimates and bounds: case -> derivative -> (estimate, bound)
 SEED = {"II": published.TABLE1_CASE2, "III": published.TABLE1_CASE3}
 NAMES = tuple(published.TABLE1_TRUE)
+#: the two input forms of the Table 3 check
+TABLE3_FORMS = ("paper", "3211")
 
 
 def lag_forms(forms: UnsteadyForms, time: float = 1.0, beta_transient: float = 1.0,
@@ -62,15 +64,16 @@ def effective_delay(form) -> float:
 
 
 def estimates_at(settings: StudySettings, scales: Sequence[float] = PHYSICAL,
-                 input: str | None = None) -> dict[str, dict[str, float]]:
+                 input: str | None = None, data=None) -> dict[str, dict[str, float]]:
     """Our noise-free case II and III estimates on case I data with the scaled lags.
 
-    Returns {"II": {derivative: estimate}, "III": {...}} (case III from case II and the
-    Eq. 18 offsets).
+    ``data``: that case I maneuver if already simulated (at :data:`PHYSICAL` scales it is
+    :func:`bayeslat.paper.experiments.simulate_truth`'s). Returns {"II": {derivative:
+    estimate}, "III": {...}} (case III from case II and the Eq. 18 offsets).
     """
     ac = load_aircraft(settings.aircraft)
     forms = lag_forms(unsteady_forms(ac), *scales)
-    r = fit_on_forms(settings, forms, "II", input=input, aircraft=ac)
+    r = fit_on_forms(settings, forms, "II", input=input, aircraft=ac, data=data)
     two = {n: r.value(n) for n in NAMES}
     offsets = aileron_offsets(ac, forms)
     return {"II": two, "III": {n: v + offsets.get(n, 0.0) for n, v in two.items()}}
@@ -92,14 +95,20 @@ def objective(settings: StudySettings, scales: Sequence[float] = PHYSICAL) -> fl
     return misfit(estimates_at(settings, scales))
 
 
+class _BudgetSpent(Exception):
+    """Raised by :func:`fit_scales`' objective when its evaluations are used up."""
+
+
 def fit_scales(settings: StudySettings, grid: dict[str, Sequence[float]], max_evaluations: int,
                evaluate: Callable | None = None) -> dict:
-    """The scales that minimise :func:`objective`: a small grid, then Nelder-Mead.
+    """The scales that minimise :func:`objective`: a small grid, then least squares.
 
     ``grid`` gives the values of ``time`` and ``beta_transient`` tried (``lagging`` 1);
-    Nelder-Mead then refines all three from the best grid point, in log(time),
-    beta_transient and lagging (clipped to [0, 1]), until ``max_evaluations`` evaluations
-    in all. ``evaluate(scales) -> estimates`` defaults to :func:`estimates_at`.
+    from the best grid point a trust-region least squares (scipy's ``trf``) on the 28
+    residuals (ours - paper) / paper's bound refines all three scales, in log(time),
+    beta_transient and lagging (bounded to [0, 1]), with a forward-difference Jacobian
+    (3 evaluations), until the step is below 1e-3 of the scales or ``max_evaluations``
+    evaluations in all. ``evaluate(scales) -> estimates`` defaults to :func:`estimates_at`.
 
     Returns {"scales": best (time, beta_transient, lagging), "misfit": its misfit,
     "estimates": its estimates, "history": [(scales, misfit)] in evaluation order,
@@ -109,46 +118,47 @@ def fit_scales(settings: StudySettings, grid: dict[str, Sequence[float]], max_ev
     memo: dict = {}
     history: list = []
 
-    def run(scales) -> float:
+    def run(scales) -> np.ndarray:
+        """The residuals at ``scales`` (rounded to 1e-6: revisited points cost nothing)."""
         key = tuple(round(float(v), 6) for v in scales)
         if key not in memo:
+            if len(memo) >= max_evaluations:
+                raise _BudgetSpent
             est = evaluate(key)
             memo[key] = (misfit(est), est)
             history.append((key, memo[key][0]))
-        return memo[key][0]
+        z = seed_z(memo[key][1])
+        return np.array([z[c][n] for c in SEED for n in NAMES])
 
     for t in grid["time"]:
         for b in grid["beta_transient"]:
             run((t, b, 1.0))
     best = min(memo, key=lambda k: memo[k][0])
-    left = max_evaluations - len(memo)
-    if left > 0:
-        def to_scales(x):
-            return (math.exp(x[0]), x[1], min(max(x[2], 0.0), 1.0))
-
+    if len(memo) < max_evaluations:
         x0 = np.array([math.log(best[0]), best[1], best[2]])
-        simplex = np.array([x0, x0 + [0.4, 0, 0], x0 + [0, 0.3 * max(abs(x0[1]), 1.0), 0],
-                            x0 + [0, 0, -0.3]])
-        # Nelder-Mead counts its own evaluations; revisited points cost nothing here
-        minimize(lambda x: run(to_scales(x)), x0, method="Nelder-Mead",
-                 options={"maxfev": left, "initial_simplex": simplex, "xatol": 1e-3,
-                          "fatol": 1e-3})
+        try:
+            least_squares(lambda x: run((math.exp(x[0]), x[1], x[2])), x0, method="trf",
+                          bounds=([-np.inf, -np.inf, 0.0], [np.inf, np.inf, 1.0]),
+                          diff_step=1e-3, xtol=1e-3, ftol=1e-6)
+        except _BudgetSpent:
+            pass
     best = min(memo, key=lambda k: memo[k][0])
     return {"scales": best, "misfit": memo[best][0], "estimates": memo[best][1],
             "history": history, "evaluated": {k: v[1] for k, v in memo.items()}}
 
 
 def table3_changes(settings: StudySettings, scales: Sequence[float],
-                   forms: tuple[str, str] = ("paper", "3211"),
-                   first: dict | None = None) -> dict[str, dict[str, float]]:
+                   forms: tuple[str, str] = TABLE3_FORMS,
+                   first: dict | None = None, second_data=None) -> dict[str, dict[str, float]]:
     """% change of the noise-free case II/III estimates between two input forms.
 
     As the paper's Table 3 (100 |b - a| / |a|), on noise-free data: the systematic part of
     the change, which the 5 % noise of the paper's table adds scatter to. ``first``: the
-    estimates on the first form if known (:func:`estimates_at`).
+    estimates on the first form if known (:func:`estimates_at`); ``second_data``: the case
+    I maneuver flown with the second form, if already simulated.
     """
     a = first if first is not None else estimates_at(settings, scales, input=forms[0])
-    b = estimates_at(settings, scales, input=forms[1])
+    b = estimates_at(settings, scales, input=forms[1], data=second_data)
     return {c: {n: 100 * abs(b[c][n] - a[c][n]) / max(abs(a[c][n]), 1e-12) for n in a[c]}
             for c in ("II", "III")}
 

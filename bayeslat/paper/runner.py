@@ -8,10 +8,12 @@ one study, or every study for ``paper``, into a temporary sibling folder and ren
 into place only when the run is complete, so an interrupted run never leaves a half
 report and never damages the folder it was about to replace.
 
-``paper`` runs the studies in up to two worker processes (one per group of
-``_PAPER_PLAN``, at most the CPU count; ``BAYESLAT_STUDY_WORKERS`` overrides). Each
-worker keeps its own in-memory cache of maneuvers, fits and posteriors, so the plan puts
-the studies that share them in the same group. The report (``index.html``, ``report.md``,
+``paper`` runs the studies in a pool of worker processes (as many as CPUs, at most one
+per unit of ``_PAPER_PLAN``; ``BAYESLAT_STUDY_WORKERS`` overrides). A unit is a list of
+studies run in order in one process: each worker keeps its own in-memory cache of
+maneuvers, fits and posteriors, so the studies that share most are one unit. The units
+are handed out longest first, each to the first worker that is free, so the longest
+ones do not end the run alone. The report (``index.html``, ``report.md``,
 ``summary.json``) is written by :mod:`bayeslat.paper.report`.
 """
 
@@ -33,6 +35,7 @@ from pathlib import Path
 from typing import Callable
 
 from bayeslat.errors import BayeslatError, DataError, OutputExistsError
+from bayeslat.paper.executor import blas_threads, usable_cpus
 from bayeslat.paper.report import write_reports
 
 #: name -> one-line description (``bayeslat list studies``)
@@ -53,11 +56,19 @@ STUDIES: dict[str, str] = {
     "notebooks": "execute the jupytext notebooks shipped with the package to HTML (optional extra)",
 }
 
-#: the paper run: one list per worker; each list runs in order in one process, so the
-#: posterior chains (kept in memory) are shared by the two posterior studies
+#: the paper run's units, longest first (the order the workers take them in): each unit
+#: runs in order in one process, so the posterior chains (kept in memory) are shared by
+#: the two posterior studies and the Table 1 fits by Tables 1-3 and Fig. 7; a worker
+#: that runs several units shares their maneuvers and fits too
 _PAPER_PLAN = (
-    ("input_forms", "posteriors", "vortex", "responses", "tail_weight"),
-    ("table1", "table2", "fig7", "table3", "table1_inverse", "twin_otter", "loop"),
+    ("table1_inverse",),
+    ("input_forms", "posteriors"),
+    ("twin_otter",),
+    ("loop",),
+    ("table1", "table2", "fig7", "table3"),
+    ("tail_weight",),
+    ("vortex",),
+    ("responses",),
 )
 
 
@@ -197,11 +208,18 @@ def run_study(name: str, out_dir: str | Path | None = None, *, fast: bool = Fals
 
 
 def _run_one(name: str, folder: Path, fast: bool) -> dict:
-    """One study into ``folder``; a failure is recorded, not raised (the report says so)."""
+    """One study into ``folder``; a failure is recorded, not raised (the report says so).
+
+    BLAS runs at one thread, as in :func:`bayeslat.paper.executor.run_tasks`: the studies'
+    matrices are small (a few states, tens of parameters), so extra BLAS threads only spin
+    and wait, and the paper's workers, one per CPU, would each start a thread per CPU;
+    one thread also gives a study the same numbers wherever it runs.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        result = study_module(name).run(folder, fast)
+        with blas_threads(1):
+            result = study_module(name).run(folder, fast)
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as exc:
@@ -279,32 +297,34 @@ def _workers() -> int:
     text = os.environ.get("BAYESLAT_STUDY_WORKERS")
     if text:
         try:
-            return max(1, int(text))
+            workers = max(1, int(text))
         except ValueError:
             raise BayeslatError(f"BAYESLAT_STUDY_WORKERS={text!r}: expected a whole number") from None
-    return max(1, min(len(_PAPER_PLAN), os.cpu_count() or 1))
+    else:
+        workers = usable_cpus()
+    return min(workers, len(_PAPER_PLAN))
 
 
 def _run_paper(root: Path, fast: bool, resume: bool = False, progress: bool = False) -> None:
     t0 = time.perf_counter()
     workers = _workers()
-    groups = [list(g) for g in _PAPER_PLAN]
-    if workers < len(groups):
-        groups = [[name for g in groups for name in g]]
-    bar = _Bar(sum(len(g) for g in groups)) if progress else None
+    units = [list(u) for u in _PAPER_PLAN]
+    bar = _Bar(sum(len(u) for u in units)) if progress else None
     try:
-        if len(groups) == 1:
-            results = _run_group(groups[0], str(root), fast, resume, bar)
+        if workers == 1:
+            results = _run_group([name for u in units for name in u], str(root), fast,
+                                 resume, bar)
         else:
             import concurrent.futures
             import multiprocessing
 
             ctx = multiprocessing.get_context("spawn")
+            # the pool hands the units out in submission order, each to a free worker
             with multiprocessing.Manager() as manager, \
-                    concurrent.futures.ProcessPoolExecutor(len(groups), mp_context=ctx) as pool:
+                    concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
                 done = manager.Queue() if bar is not None else None
-                futures = [pool.submit(_run_group, g, str(root), fast, resume, done)
-                           for g in groups]
+                futures = [pool.submit(_run_group, u, str(root), fast, resume, done)
+                           for u in units]
                 if bar is not None:
                     bar.drain(done, futures)
                 results = [r for f in futures for r in f.result()]
@@ -314,7 +334,7 @@ def _run_paper(root: Path, fast: bool, resume: bool = False, progress: bool = Fa
     order = [n for n in STUDIES if n not in ("paper", "notebooks")]
     results.sort(key=lambda r: order.index(r["name"]))
     info = run_info(fast, time.perf_counter() - t0)
-    info["workers"] = len(groups)
+    info["workers"] = workers
     write_reports(root, results, info, prefix=True)
     _say_failures(results)
 

@@ -52,10 +52,14 @@ def sampler(fast: bool, purpose: str = "crosscheck") -> dict:
     (``bayeslat.inference.sampler``): on these near-Gaussian posteriors tau is about 3
     steps, so the full-size chains are 80-150 tau long. ``crosscheck`` (case I against
     its MLE) runs longest; ``shift`` (cases II/III, and the second input form) is
-    shorter: a shift of many sd does not need a precise sd.
+    shorter: a shift of many sd does not need a precise sd. The fast chains are long
+    enough to converge too (N/tau >= 50 needs 50 tau; on the 20 s records tau is about
+    3.5-4 steps, so 245 kept steps are 60-70 tau, and 15 burn-in steps are over 2 tau),
+    so that the fast report's posterior findings are established; its steps are cheap
+    (fewer frequencies).
     """
     if fast:
-        return {"walkers": 36, "steps": 120, "burn": 40, "moves": "independence"}
+        return {"walkers": 36, "steps": 260, "burn": 15, "moves": "independence"}
     if purpose == "crosscheck":
         return {"walkers": 40, "steps": 500, "burn": 50, "moves": "independence"}
     return {"walkers": 40, "steps": 300, "burn": 50, "moves": "independence"}
@@ -310,8 +314,9 @@ def table1_fits(s: paper.StudySettings, noises=(0.0, 0.05, 0.10), seed: int = NO
 
 
 def bias_decomposition(s: paper.StudySettings, case: str = "II"):
+    """paper.bias_decomposition, its "all lags" data the shared clean maneuver."""
     return cached("bias", (_settings_key(s), case),
-                  lambda: paper.bias_decomposition(s, case=case))
+                  lambda: paper.bias_decomposition(s, case=case, clean=clean(s)))
 
 
 def posteriors(s: paper.StudySettings, input: str | None, fast: bool,
@@ -328,9 +333,10 @@ def posteriors(s: paper.StudySettings, input: str | None, fast: bool,
         size = sampler(fast, purpose)
 
         def compute(case=case, size=size):
+            mle = case_fit(s, case, 0.05, NOISE_SEED, form).result     # shared with Table 1, 3
             run = paper.posterior_cases(s, noise=0.05, seed=NOISE_SEED, input=form,
                                         cases=(case,), sampler_seed=SAMPLER_SEED,
-                                        clean=clean(s, form), **size)
+                                        clean=clean(s, form), fits={case: mle}, **size)
             return run[case]
 
         out[case] = cached("posterior", (_settings_key(s), form, case, tuple(size.items())),

@@ -4,7 +4,7 @@ The scales (:mod:`bayeslat.paper.inverse`): how much faster the aileron vortex s
 lags run (Eqs. 2, 3), how large the sideslip sidewash transient is (Eq. 1) and what
 fraction of the aileron sidewash lags, each 1 for our physics. Least squares over them of
 our noise-free case II/III estimates against the paper's, in units of the paper's bounds
-(a small grid, then Nelder-Mead). Held out: the paper's Table 3 case II/III % changes,
+(a small grid, then least squares). Held out: the paper's Table 3 case II/III % changes,
 recomputed with the fitted scales.
 """
 
@@ -37,18 +37,21 @@ def run(out_dir, fast: bool = False) -> dict:
     size = sizes(fast)
     st.setting(aircraft=s.aircraft, duration_s=s.duration, band_rad_s=s.band, noise="0 %",
                grid=size["grid"], evaluations=size["evaluations"],
-               optimiser="grid, then Nelder-Mead in log(time), beta_transient, lagging")
+               optimiser="grid, then least squares (trust region, forward-difference "
+                         "Jacobian) in log(time), beta_transient, lagging")
     with st.timer("search"):
-        found = inverse.fit_scales(s, size["grid"], size["evaluations"])
+        found = inverse.fit_scales(s, size["grid"], size["evaluations"],
+                                   evaluate=lambda sc: _estimates(s, sc))
     physical = found["evaluated"].get(inverse.PHYSICAL)      # the grid holds (1, 1, 1)
     if physical is None:
         with st.timer("physical estimates"):
-            physical = inverse.estimates_at(s, inverse.PHYSICAL)
+            physical = _estimates(s, inverse.PHYSICAL)
     fitted, scales = found["estimates"], found["scales"]
     m_phys, m_fit = inverse.misfit(physical), found["misfit"]
     z = {"physical scales": inverse.seed_z(physical), "fitted scales": inverse.seed_z(fitted)}
     with st.timer("Table 3 check"):
-        changes = {"physical": inverse.table3_changes(s, inverse.PHYSICAL, first=physical),
+        changes = {"physical": inverse.table3_changes(s, inverse.PHYSICAL, first=physical,
+                                                      second_data=kit.clean(s, inverse.TABLE3_FORMS[1])),
                    "fitted": inverse.table3_changes(s, scales, first=fitted)}
     agree = {k: inverse.table3_agreement(v) for k, v in changes.items()}
     forms = unsteady_forms(s.aircraft)
@@ -116,6 +119,12 @@ def run(out_dir, fast: bool = False) -> dict:
     st.statement("Table 1", "agrees" if share <= 4 else ("partly agrees" if improved
                                                           else "differs"), verdict_text)
     return st.finish()
+
+
+def _estimates(s, scales) -> dict:
+    """inverse.estimates_at; at the physical scales on the studies' shared clean maneuver."""
+    data = kit.clean(s) if tuple(scales) == inverse.PHYSICAL else None
+    return inverse.estimates_at(s, scales, data=data)
 
 
 def _agree_text(agree: dict) -> str:
