@@ -123,3 +123,39 @@ def test_fast_study_writes_its_result(fast_run):
     assert set(doc["table3_agreement"]) == {"physical", "fitted"}
     assert {t["key"] for t in doc["tables"]} >= {"scales", "fit", "table3_check"}
     assert (fast_run / "figures" / "misfit.png").is_file()
+
+
+@pytest.mark.parametrize("target", [(2.5, 3.7, 0.6), (5.0, 2.2, 1.4)])
+def test_fit_scales_finds_the_least_squares_minimum(target):
+    """On residuals linear in (log time, beta_transient, lagging) the minimum is closed-form
+    (with lagging above 1: the least squares with lagging held at its bound 1)."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(28, 3)) * [8.0, 3.0, 5.0]
+    c = rng.normal(size=28) * 0.5                        # the part no scale explains
+    x_star = np.array([math.log(target[0]), target[1], target[2]])
+    pairs = [(case, n) for case in inverse.SEED for n in inverse.NAMES]
+
+    def evaluate(scales):
+        z = A @ (np.array([math.log(scales[0]), scales[1], scales[2]]) - x_star) + c
+        out = {case: {} for case in inverse.SEED}
+        for (case, n), zi in zip(pairs, z):
+            value, bound = inverse.SEED[case][n]
+            out[case][n] = value + bound * zi
+        return out
+
+    # closed form: x* + argmin |A dx + c|^2; if its lagging is above 1, the minimum over
+    # (log time, beta) with lagging held at 1
+    dx, *_ = np.linalg.lstsq(A, -c, rcond=None)
+    if x_star[2] + dx[2] > 1.0:
+        rhs = -(c + A[:, 2] * (1.0 - x_star[2]))
+        sub, *_ = np.linalg.lstsq(A[:, :2], rhs, rcond=None)
+        dx = np.array([sub[0], sub[1], 1.0 - x_star[2]])
+    expected = (math.exp(x_star[0] + dx[0]), x_star[1] + dx[1], x_star[2] + dx[2])
+    r = A @ dx + c
+    grid = {"time": (1.0, 2.0, 4.0, 8.0), "beta_transient": (1.0, 3.0, 6.0)}
+    found = inverse.fit_scales(None, grid, 40, evaluate=evaluate)
+    assert found["scales"] == pytest.approx(expected, rel=1e-4, abs=1e-5)
+    assert found["misfit"] == pytest.approx(float(r @ r), rel=1e-6)
+    assert len(found["history"]) <= 40
+    # the budget is a hard limit
+    assert len(inverse.fit_scales(None, grid, 14, evaluate=evaluate)["history"]) == 14

@@ -74,6 +74,24 @@ def test_every_study_writes_its_tables_and_figures(report, name):
     assert doc["wall_time_s"] > 0
 
 
+def test_fast_report_chains_converge(report):
+    """The fast chains are long enough: no posterior finding reads 'not established'."""
+    summary = json.loads((report / "summary.json").read_text())
+    converged = [row[table["columns"].index("converged")] for doc in summary["studies"]
+                 for table in doc["tables"] if table["key"] == "convergence"
+                 for row in table["rows"]]
+    assert len(converged) == 9                   # posteriors: cases I-III; input_forms: x 2
+    assert all(c is True for c in converged)
+    unsettled = [(doc["name"], f["finding"]) for doc in summary["studies"]
+                 for f in doc["findings"] if f.get("established") is False]
+    assert not unsettled
+
+
+def test_paper_plan_runs_every_study_once():
+    planned = [name for unit in studies._PAPER_PLAN for name in unit]
+    assert sorted(planned) == sorted(PAPER_STUDIES)
+
+
 def test_paper_report_references_only_files_that_exist(report):
     text = (report / "index.html").read_text(encoding="utf-8")
     parser = _References()
