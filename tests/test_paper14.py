@@ -157,5 +157,6 @@ def test_fit_scales_finds_the_least_squares_minimum(target):
     assert found["scales"] == pytest.approx(expected, rel=1e-4, abs=1e-5)
     assert found["misfit"] == pytest.approx(float(r @ r), rel=1e-6)
     assert len(found["history"]) <= 40
-    # the budget is a hard limit
+    # the budget is a hard limit on the refinement; the grid is always evaluated in full
     assert len(inverse.fit_scales(None, grid, 14, evaluate=evaluate)["history"]) == 14
+    assert len(inverse.fit_scales(None, grid, 5, evaluate=evaluate)["history"]) == 12

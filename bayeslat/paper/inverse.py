@@ -108,7 +108,8 @@ def fit_scales(settings: StudySettings, grid: dict[str, Sequence[float]], max_ev
     residuals (ours - paper) / paper's bound refines all three scales, in log(time),
     beta_transient and lagging (bounded to [0, 1]), with a forward-difference Jacobian
     (3 evaluations), until the step is below 1e-3 of the scales or ``max_evaluations``
-    evaluations in all. ``evaluate(scales) -> estimates`` defaults to :func:`estimates_at`.
+    evaluations in all (the grid is evaluated in full whatever the budget).
+    ``evaluate(scales) -> estimates`` defaults to :func:`estimates_at`.
 
     Returns {"scales": best (time, beta_transient, lagging), "misfit": its misfit,
     "estimates": its estimates, "history": [(scales, misfit)] in evaluation order,
@@ -117,12 +118,13 @@ def fit_scales(settings: StudySettings, grid: dict[str, Sequence[float]], max_ev
     evaluate = evaluate or (lambda sc: estimates_at(settings, sc))
     memo: dict = {}
     history: list = []
+    limit = [math.inf]                 # no budget while the grid is evaluated
 
     def run(scales) -> np.ndarray:
         """The residuals at ``scales`` (rounded to 1e-6: revisited points cost nothing)."""
         key = tuple(round(float(v), 6) for v in scales)
         if key not in memo:
-            if len(memo) >= max_evaluations:
+            if len(memo) >= limit[0]:
                 raise _BudgetSpent
             est = evaluate(key)
             memo[key] = (misfit(est), est)
@@ -134,6 +136,7 @@ def fit_scales(settings: StudySettings, grid: dict[str, Sequence[float]], max_ev
         for b in grid["beta_transient"]:
             run((t, b, 1.0))
     best = min(memo, key=lambda k: memo[k][0])
+    limit[0] = max_evaluations
     if len(memo) < max_evaluations:
         x0 = np.array([math.log(best[0]), best[1], best[2]])
         try:

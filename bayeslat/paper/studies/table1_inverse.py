@@ -22,11 +22,12 @@ MEANING = {"time": "aileron vortex lags (Eqs. 2, 3) run this many times faster",
 
 
 def sizes(fast: bool) -> dict:
-    """The grid of (time, beta_transient) tried first and the evaluation budget."""
+    """The grid of (time, beta_transient) tried first and the evaluation budget (at full
+    size the least squares converges well within it: about 5 steps of 4 evaluations)."""
     if fast:
         return {"grid": {"time": (1.0, 4.0), "beta_transient": (1.0, 5.0)}, "evaluations": 10}
     return {"grid": {"time": (1.0, 2.0, 4.0, 8.0), "beta_transient": (1.0, 3.0, 6.0)},
-            "evaluations": 56}
+            "evaluations": 44}
 
 
 def run(out_dir, fast: bool = False) -> dict:
