@@ -11,7 +11,7 @@ from __future__ import annotations
 from bayeslat.paper.studies import kit
 from bayeslat.paper import experiments as paper
 from bayeslat.paper import published
-from bayeslat.inference.compare import overlaps
+from bayeslat.inference.compare import overlap
 from bayeslat.plots.posterior import input_form_overlay
 
 FORMS = ("paper", "3211")
@@ -38,7 +38,9 @@ def run(out_dir, fast: bool = False) -> dict:
     chains = {f"{form} {c}": runs[form][c][1] for form in FORMS for c in paper.CASES}
     st.convergence("convergence", "Sampler convergence (emcee), per input form and case",
                    chains, label="input, case")
-    ov = {c: overlaps(runs[a][c][1], runs[b][c][1]) for c in paper.CASES}
+    # the paper's nine derivatives only: every number below reads these
+    ov = {c: {n: overlap(runs[a][c][1].samples(n), runs[b][c][1].samples(n)) for n in NAMES}
+          for c in paper.CASES}
     mle_change = {c: {n: 100 * abs(runs[b][c][0].value(n) - runs[a][c][0].value(n))
                       / max(abs(runs[a][c][0].value(n)), 1e-12) for n in NAMES}
                   for c in paper.CASES}
