@@ -51,8 +51,9 @@ def run(out_dir, fast: bool = False) -> dict:
     m_phys, m_fit = inverse.misfit(physical), found["misfit"]
     z = {"physical scales": inverse.seed_z(physical), "fitted scales": inverse.seed_z(fitted)}
     with st.timer("Table 3 check"):
+        second = kit.clean(s, inverse.TABLE3_FORMS[1])
         changes = {"physical": inverse.table3_changes(s, inverse.PHYSICAL, first=physical,
-                                                      second_data=kit.clean(s, inverse.TABLE3_FORMS[1])),
+                                                      second_data=second),
                    "fitted": inverse.table3_changes(s, scales, first=fitted)}
     agree = {k: inverse.table3_agreement(v) for k, v in changes.items()}
     forms = unsteady_forms(s.aircraft)
