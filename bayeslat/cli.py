@@ -423,8 +423,25 @@ _COMMANDS = {"simulate": _cmd_simulate, "estimate": _cmd_estimate, "sample": _cm
              "report": _cmd_report}
 
 
+#: the thread-count variables of the BLAS libraries numpy and scipy may load
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_blas() -> None:
+    """BLAS at one thread in this process and its children, unless the user set a count.
+
+    The package's matrices are small (4 x 4 state equations, 5 x 5 noise covariances,
+    information matrices of some twenty parameters) and come in batches over frequencies
+    and walkers: there, BLAS threads spin and contend for the cores (with two workers of
+    ``study paper`` on two cores most of the CPU went to spinning) and save nothing. Takes
+    effect when called before numpy is first imported, as the command line does."""
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
+    single_threaded_blas()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -1,8 +1,10 @@
 """Helpers shared by several test modules."""
 
-import numpy as np
+from bayeslat.cli import main, single_threaded_blas
 
-from bayeslat.cli import main
+single_threaded_blas()     # before numpy's first import, as the command line runs
+
+import numpy as np  # noqa: E402
 
 
 def run_cli(capsys, *argv):

@@ -341,6 +341,10 @@ def test_task_errors_name_the_task():
 def test_blas_threads_are_restored():
     controls = openblas_controls()
     before = [get() for get, _ in controls]
-    with blas_threads(1):
-        assert all(get() == 1 for get, _ in controls)
+    other = max(before, default=1) + 1          # a count the block must set and undo
+    with blas_threads(other):
+        assert all(get() == other for get, _ in controls)
+        with blas_threads(1):
+            assert all(get() == 1 for get, _ in controls)
+        assert all(get() == other for get, _ in controls)
     assert [get() for get, _ in controls] == before
