@@ -46,7 +46,8 @@ from bayeslat.aero.indicial import unsteady_forms
 from bayeslat.aircraft import (FIN_BUILDUP_KEYS, UNSTEADY_KEYS, Aircraft, LateralConstants,
                                load_aircraft)
 from bayeslat.errors import ModelError
-from bayeslat.model.linalg import entries_first, entries_last
+from bayeslat.model.equations import RigidBody
+from bayeslat.model.linalg import entries_first
 from bayeslat.model.memo import BoundedCache, grid_key
 from bayeslat.model.parameters import ParameterSet
 from bayeslat.model.pieces import TAIL_KEYS, FinBuildup, LinearDerivatives, Piece, UnsteadyTerm
@@ -281,7 +282,7 @@ class LateralModel:
         ws, full = self._workspace(theta, omega, jacobian, tuple(disturbances))
         if dx is not None:
             dx = np.broadcast_to(dx, (ws.nb, omega.size, 4))
-        solver = Solver(ws, self.M)
+        solver = Solver(ws)
         out = solver.outputs(U, dx, jacobian)
         Y, dY, dYx = out if jacobian else (out, None, None)
         columns = self.parameter_set.columns
@@ -317,7 +318,7 @@ class LateralModel:
         """The dense state-space matrices at theta (inspection and independent checks;
         ``response`` never forms them unless a system piece needs them)."""
         ws, _ = self._workspace(np.asarray(theta, float), np.asarray(omega, float), False)
-        ws.dense_outputs()
+        ws.dense_state().dense_outputs()
         return StateSpace(ws.A, ws.B, ws.C, ws.Cd, ws.D, self.M)
 
     def state_equation(self, theta: np.ndarray, omega: np.ndarray) -> StateEquation:
@@ -330,7 +331,7 @@ class LateralModel:
         """Eigenvalues of the quasi-steady state matrix (unsteady terms at omega = 0)."""
         theta = self.theta0 if theta is None else theta
         ws, _ = self._workspace(np.asarray(theta, float), np.zeros(1), False)
-        F = -ws.A[0, 0]  # A(0) = -F for s = 0
+        F = -ws.dense_state().A[0, 0]  # A(0) = -F for s = 0
         return np.linalg.eigvals(np.linalg.solve(self.M, F))
 
     # ----- evaluation
@@ -359,68 +360,47 @@ class LateralModel:
             state, kind = name.split("_")
             row_or_col = ("beta", "p", "r").index(state)
             if kind == "gust":
-                ws.Cu[:, :, :, col] = ws.Cx[:, :, :, row_or_col]
+                entries_first(ws.Cu)[:, col] = entries_first(ws.Cx)[:, row_or_col]
                 if jacobian:
-                    ws.dCu[:, :, :, :, col] = ws.dCx[:, :, :, :, row_or_col]
+                    entries_first(ws.dCu)[:, col] = entries_first(ws.dCx)[:, row_or_col]
             else:
-                ws.Cu[:, :, row_or_col, col] = 1.0 / self.Q[row_or_col]
+                entries_first(ws.Cu)[row_or_col, col] = 1.0 / self.Q[row_or_col]
         self._rigid_body(ws, disturbances)
         if self._staged["system"]:
-            ws.dense_outputs()          # system pieces change C, Cd, D entry by entry
+            # system pieces change A, B, C, Cd, D entry by entry
+            ws.dense_state().dense_outputs()
         for piece, sl in self._staged["system"]:
             piece.apply(ws, full[:, sl], columns[sl], self)
         return ws, full
 
-    def _grid_matrix(self, omega: np.ndarray) -> np.ndarray:
-        """``s M - F_kin`` on a grid, component-major ``(4, 4, nw)`` (cached per grid)."""
-        def compute():
-            s = 1j * omega
-            return np.ascontiguousarray(
-                np.moveaxis(s[:, None, None] * self.M - self.F_kin, 0, -1))
-
-        return self._grid_cache.get_or_compute(grid_key(omega), compute)
+    def _rigid(self, omega: np.ndarray) -> RigidBody:
+        """The rigid-body parts fixed by the airplane and the grid (cached per grid)."""
+        return self._grid_cache.get_or_compute(
+            grid_key(omega), lambda: RigidBody.on_grid(self.Q, self.M, self.F_kin, omega))
 
     def _rigid_body(self, ws: Workspace, disturbances: tuple[str, ...] = ()) -> None:
+        """The rigid-body parts and the output equation's known form (see OutputRows)."""
         k = self.constants
-        nb, nw = ws.Cx.shape[:2]
+        ws.rigid = self._rigid(ws.omega)
         nu = ws.n_inputs
-        # complex, so the products below run without a per-element cast of Q
-        Qc = self.Q.astype(complex)[:, None, None, None]
-        A0 = self._grid_matrix(ws.omega)[:, :, None, :]                # (4, 4, 1, nw)
-        A = np.empty((4, 4, nb, nw), complex)
-        np.multiply(-Qc, entries_first(ws.Cx), out=A[:3])
-        A[:3] += A0[:3]
-        A[3] = A0[3]
-        B = np.empty((4, nu, nb, nw), complex)
-        np.multiply(Qc, entries_first(ws.Cu), out=B[:3])
-        B[3] = 0
-        ws.A, ws.B = entries_last(A), entries_last(B)
-        ay_gain = k.qbar * k.S / (k.mass * k.g)
         jac = ws.jacobian
         d = [[0.0] * nu for _ in range(5)]
         dd = [[0.0] * nu for _ in range(5)] if jac else None
         if "beta_gust" in disturbances:
             d[0][2 + disturbances.index("beta_gust")] = 1.0     # the vane reads beta + beta_g
         if self.ay == "side_force":
-            # ay = qS CY/(m g): the CY row of the coefficients, entry by entry
-            d[4] = list(ay_gain * entries_first(ws.Cu)[0])
+            # ay = qS CY/(m g): the gain times the CY row of the coefficients
+            cx = entries_first(ws.Cx)[0]
+            d[4] = list(entries_first(ws.Cu)[0])
             if jac:
-                dd[4] = list(ay_gain * entries_first(ws.dCu)[0])
+                dd[4] = list(entries_first(ws.dCu)[0])
             ws.rows = OutputRows(
-                c=tuple(ay_gain * entries_first(ws.Cx)[0]), cd=(0.0, 0.0, 0.0, 0.0), d=d,
-                dc=tuple(ay_gain * entries_first(ws.dCx)[0]) if jac else None, dd=dd)
+                c=tuple(cx[j] if j < 3 or cx[j].any() else 0.0 for j in range(4)),
+                cd=(0.0, 0.0, 0.0, 0.0), d=d,
+                dc=tuple(entries_first(ws.dCx)[0]) if jac else None, dd=dd,
+                gain=k.qbar * k.S / (k.mass * k.g))
         else:
             ws.rows = OutputRows(
                 c=(0.0, -k.U / k.g * math.sin(k.alpha0), k.U / k.g * math.cos(k.alpha0),
                    -math.cos(k.theta0)),
                 cd=(k.U / k.g, 0.0, 0.0, 0.0), d=d, dd=dd)
-        if jac:
-            npar = ws.npar
-            Qt = Qc[..., None]
-            dA = np.empty((4, 4, nb, npar, nw), complex)
-            np.multiply(-Qt, entries_first(ws.dCx), out=dA[:3])
-            dA[3] = 0
-            dB = np.empty((4, nu, nb, npar, nw), complex)
-            np.multiply(Qt, entries_first(ws.dCu), out=dB[:3])
-            dB[3] = 0
-            ws.dA, ws.dB = entries_last(dA), entries_last(dB)

@@ -1,8 +1,13 @@
-"""Batched linear algebra of the model: 4 x 4 complex LU over walkers and frequencies.
+"""Batched linear algebra of the model: small complex LU over walkers and frequencies.
 
-Arrays are stored component-major (every matrix entry a contiguous block over the batch
-axes) and viewed entries-last, so that the elimination below runs entry by entry on
-contiguous blocks with no Python loop over matrices.
+Matrices are stored component-major, an ``(n, n, *batch)`` array in which every entry is a
+contiguous block over the batch axes (walkers x frequencies), and viewed entries-last
+where a caller wants ``(*batch, n, n)``. The elimination works on whole rows of entries:
+one numpy call per elimination step and block, no Python loop over matrices or entries.
+
+:class:`ReducedLU` eliminates a last unknown whose equation has known constant
+coefficients (the lateral model's roll angle: phi' = p + tan(theta0) r) before factorising
+the rest, so a 4 x 4 system costs a 3 x 3 factorisation.
 """
 
 from __future__ import annotations
@@ -30,15 +35,23 @@ def entries_first(arr: np.ndarray) -> np.ndarray:
     return arr.transpose((n - 2, n - 1) + tuple(range(n - 2)))
 
 
+def is_zero(entry) -> bool:
+    """Whether an entry is the number 0 (a known zero of a structure, not a zero array)."""
+    return isinstance(entry, float) and entry == 0
+
+
 def combine(coefficients, values):
-    """sum_j c_j v_j over component lists; a coefficient that is the number 0 is skipped
-    and the number 1 is not multiplied (the known structure of the output equation)."""
+    """sum_j c_j v_j over component lists; a term whose coefficient or value is the number
+    0 is skipped and the number 1 is not multiplied (the known structure of the output
+    equation, unit and absent inputs)."""
     total = None
     for c, v in zip(coefficients, values):
-        if isinstance(c, float):
-            if c == 0:
-                continue
-            term = v if c == 1 else c * v
+        if is_zero(c) or is_zero(v):
+            continue
+        if isinstance(c, float) and c == 1:
+            term = v
+        elif isinstance(v, float) and v == 1:
+            term = c
         else:
             term = c * v
         total = term if total is None else total + term
@@ -46,115 +59,175 @@ def combine(coefficients, values):
 
 
 class BatchLU:
-    """LU factorisation with partial pivoting of a batch of 4 x 4 complex matrices.
+    """LU factorisation with partial pivoting of a batch of n x n complex matrices.
 
-    ``A`` is ``(..., 4, 4)``; the elimination runs entry by entry, vectorised over the
-    batch (walkers x frequencies): no Python loop over matrices, and one factorisation
-    serves the solve of the state and every sensitivity right-hand side. The pivot of each
-    column is the entry of largest ``|Re| + |Im|`` on or below the diagonal (LAPACK's
-    ``izamax`` choice), picked per matrix. An exactly singular matrix gives non-finite
+    ``A`` is ``(..., n, n)``; the elimination runs row block by row block, vectorised over
+    the batch (walkers x frequencies), and one factorisation serves the solve of the state
+    and every sensitivity right-hand side. The pivot of each column is the entry of
+    largest ``|Re| + |Im|`` on or below the diagonal (LAPACK's ``izamax`` choice, the
+    first of equals), picked per matrix. An exactly singular matrix gives non-finite
     solutions (no exception), so one bad walker does not abort a batch.
     """
 
     def __init__(self, A: np.ndarray):
         A = np.asarray(A)
-        if A.shape[-2:] != (4, 4):
-            raise ModelError(f"BatchLU factorises 4 x 4 matrices, not {A.shape[-2:]}")
-        self.shape = A.shape[:-2]
-        a = [[A[..., i, j] for j in range(4)] for i in range(4)]
+        if A.ndim < 2 or A.shape[-1] != A.shape[-2]:
+            raise ModelError(f"BatchLU factorises square matrices, not {A.shape[-2:]}")
+        self._factor(np.array(entries_first(A), dtype=complex))
+
+    @classmethod
+    def in_place(cls, a: np.ndarray) -> "BatchLU":
+        """Factorise a component-major complex ``(n, n, *batch)`` array, overwriting it."""
+        lu = object.__new__(cls)
+        lu._factor(a)
+        return lu
+
+    def _factor(self, a: np.ndarray) -> None:
+        n = a.shape[0]
+        self.n, self.shape = n, a.shape[2:]
         # per column: (row, mask) swapped with the pivot row where mask (None: everywhere)
         self._swaps: list[list[tuple[int, np.ndarray | None]]] = []
-        self._lower: list[list[np.ndarray]] = []
-        self._recip: list[np.ndarray] = []
+        self._recip = np.empty((n,) + self.shape, complex)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            for k in range(4):
-                self._swaps.append(self._pivot(a, k) if k < 3 else [])
-                d = 1.0 / a[k][k]
-                self._recip.append(d)
-                lower = []
-                for i in range(k + 1, 4):
-                    factor = a[i][k] * d
-                    lower.append(factor)
-                    a[i][k] = None          # eliminated: only the multiplier is kept
-                    for j in range(k + 1, 4):
-                        a[i][j] = a[i][j] - factor * a[k][j]
-                self._lower.append(lower)
-        self._upper = a
+            for k in range(n):
+                self._swaps.append(self._pivot(a, k) if k < n - 1 else [])
+                np.divide(1.0, a[k, k], out=self._recip[k:k + 1])
+                if k < n - 1:
+                    lower = a[k + 1:, k]
+                    lower *= self._recip[k]         # the multipliers, kept below the diagonal
+                    a[k + 1:, k + 1:] -= lower[:, None] * a[k, None, k + 1:]
+        self._a = a
 
     @staticmethod
-    def _pivot(a, k) -> list[tuple[int, np.ndarray]]:
+    def _pivot(a: np.ndarray, k: int) -> list[tuple[int, np.ndarray | None]]:
         """Swap rows k and r (r > k) where row r holds the column's largest entry."""
-        best = np.abs(a[k][k].real) + np.abs(a[k][k].imag)
-        choice = None
-        for r in range(k + 1, 4):
-            size = np.abs(a[r][k].real) + np.abs(a[r][k].imag)
-            larger = size > best
-            if larger.any():
-                best = np.where(larger, size, best)
-                choice = np.where(larger, r, k if choice is None else choice)
-        swaps = []
-        if choice is None:
+        column = a[k:, k]
+        size = np.abs(column.real)
+        size += np.abs(column.imag)
+        choice = size.argmax(axis=0)
+        swaps: list[tuple[int, np.ndarray | None]] = []
+        if not choice.any():
             return swaps
-        for r in range(k + 1, 4):
+        for r in range(1, a.shape[0] - k):
             mask = choice == r
+            rows = [k, k + r]
             if mask.all():          # one row is the pivot everywhere: swap the rows whole
-                swaps.append((r, None))
-                for j in range(k, 4):
-                    a[k][j], a[r][j] = a[r][j], a[k][j]
+                swaps.append((k + r, None))
+                a[rows, k:] = a[rows[::-1], k:]
             elif mask.any():
-                swaps.append((r, mask))
-                for j in range(k, 4):
-                    top, other = a[k][j], a[r][j]
-                    a[k][j], a[r][j] = np.where(mask, other, top), np.where(mask, top, other)
+                swaps.append((k + r, mask))
+                pair = a[rows, k:]
+                a[rows, k:] = np.where(mask, pair[::-1], pair)
         return swaps
 
-    def solve_rows(self, rows: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """Solve for right-hand sides given as 4 component arrays.
+    def solve_stack(self, y: np.ndarray) -> np.ndarray:
+        """Solve in place for right-hand sides stacked as a complex ``(n, *extra, *batch)``
+        array (extra leading axes, e.g. one per parameter, are fine); returns ``y``."""
+        a, n = self._a, self.n
+        extra = (1,) * (y.ndim - 1 - len(self.shape))
+
+        def lift(entries):
+            return entries.reshape(entries.shape[:1] + extra + self.shape)
+
+        with np.errstate(invalid="ignore", over="ignore"):
+            for k in range(n):
+                for r, mask in self._swaps[k]:
+                    pair = y[[k, r]]
+                    y[[k, r]] = pair[::-1] if mask is None else np.where(mask, pair[::-1], pair)
+                if k < n - 1:
+                    y[k + 1:] -= lift(a[k + 1:, k]) * y[k]
+            for k in range(n - 1, -1, -1):
+                for j in range(k + 1, n):
+                    y[k] -= a[k, j] * y[j]
+                y[k] *= self._recip[k]
+        return y
+
+    def solve_rows(self, rows: Sequence) -> np.ndarray:
+        """Solve for right-hand sides given as n components (arrays or numbers).
 
         Each component broadcasts against the batch shape from the right (extra leading
-        axes, e.g. one per parameter, are fine); returns the 4 components of x.
+        axes, e.g. one per parameter, are fine); returns x stacked ``(n, ...)``.
         """
-        y = list(rows)
-        with np.errstate(invalid="ignore", over="ignore"):
-            for k in range(4):
-                for r, mask in self._swaps[k]:
-                    if mask is None:        # the whole batch swaps rows k and r
-                        y[k], y[r] = y[r], y[k]
-                    else:
-                        y[k], y[r] = np.where(mask, y[r], y[k]), np.where(mask, y[k], y[r])
-                for i, factor in zip(range(k + 1, 4), self._lower[k]):
-                    y[i] = y[i] - factor * y[k]
-            x: list = [None] * 4
-            for k in range(3, -1, -1):
-                acc = y[k]
-                for j in range(k + 1, 4):
-                    acc = acc - self._upper[k][j] * x[j]
-                x[k] = acc * self._recip[k]
-        return x
+        return self.solve_stack(stacked(rows, self.shape))
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        """Solve A x = b for ``b`` of shape ``(..., 4, k)`` (as ``np.linalg.solve``)."""
+        """Solve A x = b for ``b`` of shape ``(..., n, k)`` (as ``np.linalg.solve``)."""
         b = np.asarray(b)
-        if b.shape[-2] != 4:
-            raise ModelError(f"right-hand side has {b.shape[-2]} rows; expected 4")
+        if b.shape[-2] != self.n:
+            raise ModelError(f"right-hand side has {b.shape[-2]} rows; expected {self.n}")
         # the batch axes of the factors line up with b's axes before the last two
-        rows = [b[..., i, :] for i in range(4)]
-        lu = self._expanded()
-        x = lu.solve_rows(rows)
-        return np.stack(x, axis=-2)
+        x = self._expanded().solve_rows([b[..., i, :] for i in range(self.n)])
+        return np.moveaxis(x, 0, -2)
 
     def _expanded(self) -> "BatchLU":
         """The factors with a trailing axis, to broadcast against k right-hand sides."""
         new = object.__new__(BatchLU)
-        new.shape = self.shape + (1,)
+        new.n, new.shape = self.n, self.shape + (1,)
         new._swaps = [[(r, None if m is None else m[..., None]) for r, m in step]
                       for step in self._swaps]
-        new._lower = [[f[..., None] for f in step] for step in self._lower]
-        new._recip = [d[..., None] for d in self._recip]
-        new._upper = [[None if u is None else u[..., None] for u in row] for row in self._upper]
+        new._a, new._recip = self._a[..., None], self._recip[..., None]
         return new
 
 
+class ReducedLU:
+    """Solve n x n systems whose last equation has known constant coefficients.
+
+    The last row is ``(c_0, ..., c_{n-2}, d)`` with numbers c_j and ``d`` an array without
+    zeros (given as ``1/d``), so x_last = (b_last - sum_j c_j x_j)/d. Substituted into the
+    other rows this leaves the Schur complement ``lead_ij - A_i,last c_j/d``, factorised by
+    :class:`BatchLU` with partial pivoting. This is the exact elimination of x_last with
+    d as its pivot (sound where |d| is not small against the rest: the roll-angle row of
+    the lateral model has d = j omega).
+
+    ``lead`` is the component-major ``(n-1, n-1, *batch)`` leading block (overwritten),
+    ``last_column`` the n-1 entries A_i,last (numbers where they are known constants,
+    0.0 for known zeros, or arrays).
+    """
+
+    def __init__(self, lead: np.ndarray, last_column: Sequence, last_row: Sequence[float],
+                 d_inverse: np.ndarray):
+        self.last_row = tuple(float(c) for c in last_row)
+        self.d_inverse = d_inverse
+        # w_i = A_i,last / d: the multiple of the last row taken from row i
+        self._w = [(i, a * d_inverse) for i, a in enumerate(last_column) if not is_zero(a)]
+        for i, w in self._w:
+            for j, c in enumerate(self.last_row):
+                if c == -1:
+                    lead[i, j] += w
+                elif c != 0:
+                    lead[i, j] -= c * w
+        self.lu = BatchLU.in_place(lead)
+        self.n, self.shape = self.lu.n + 1, self.lu.shape
+
+    def solve_stack(self, y: np.ndarray) -> np.ndarray:
+        """Solve in place for right-hand sides stacked ``(n, *extra, *batch)``; returns y."""
+        last = y[-1:]
+        for i, w in self._w:
+            y[i:i + 1] -= w * last
+        self.lu.solve_stack(y[:-1])
+        for j, c in enumerate(self.last_row):
+            if c == -1:
+                last += y[j:j + 1]
+            elif c != 0:
+                last -= c * y[j:j + 1]
+        last *= self.d_inverse
+        return y
+
+    def solve_rows(self, rows: Sequence) -> np.ndarray:
+        """As :meth:`BatchLU.solve_rows`."""
+        return self.solve_stack(stacked(rows, self.shape))
+
+
+def stacked(rows: Sequence, shape: tuple[int, ...]) -> np.ndarray:
+    """Components (arrays or numbers broadcasting against ``shape`` from the right) as one
+    complex ``(n, ...)`` array, a fresh copy a solve may overwrite."""
+    full = np.broadcast_shapes(shape, *(np.shape(r) for r in rows))
+    out = np.empty((len(rows),) + full, complex)
+    for i, r in enumerate(rows):
+        out[i] = r
+    return out
+
+
 def batch_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.linalg.solve`` for batches of 4 x 4 complex systems, vectorised (see BatchLU)."""
+    """``np.linalg.solve`` for batches of small complex systems, vectorised (see BatchLU)."""
     return BatchLU(A).solve(b)

@@ -1,15 +1,19 @@
 """The arrays of one model evaluation and the output spectra computed from them.
 
 A :class:`Workspace` holds, for a batch of ``nb`` parameter vectors on ``nw``
-frequencies, the coefficient matrices the aerodynamic pieces fill, the state-space
-matrices of the rigid-body equations ``A(omega) x = B u`` and the output equation
-``z = C x + Cd x' + D u``, with their tangents (d/d free parameter) when a Jacobian is
-wanted. Shapes: values ``(nb, nw, rows, cols)``, tangents ``(nb, npar, nw, rows, cols)``,
-stored component-major (see :mod:`bayeslat.model.linalg`).
+frequencies, the coefficient matrices the aerodynamic pieces fill, the rigid-body parts
+that turn them into the state equations ``A(omega) x = B u - M Dx``
+(:mod:`bayeslat.model.equations`) and the output equation ``z = C x + Cd x' + D u``, with
+their tangents (d/d free parameter) when a Jacobian is wanted. Shapes: values
+``(nb, nw, rows, cols)``, tangents ``(nb, npar, nw, rows, cols)``, stored component-major
+(see :mod:`bayeslat.model.linalg`).
 
-The output matrices have a known form until a system piece changes them: rows 0-3 of C
-the identity (beta, p, r, phi measured), and the ay row (:class:`OutputRows`). They are
-built as dense arrays only when a piece asks for them (:meth:`Workspace.dense_outputs`).
+The dense A and B are built only when something asks for them (:meth:`Workspace.
+dense_state`: a system piece, an inspection); the solver otherwise works from the
+coefficients. The output matrices have a known form until a system piece changes them:
+rows 0-3 of C the identity (beta, p, r, phi measured), and the ay row
+(:class:`OutputRows`); they are built as dense arrays only when a piece asks for them
+(:meth:`Workspace.dense_outputs`).
 
 :class:`Solver` turns a workspace into the output spectra of a finite record,
 
@@ -26,7 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayeslat.model.linalg import BatchLU, combine, component_major, entries_last
+from bayeslat.model.equations import RigidBody, state_equations
+from bayeslat.model.linalg import combine, component_major, entries_first, entries_last, is_zero
 
 
 @dataclass
@@ -36,6 +41,8 @@ class OutputRows:
     ``c``, ``cd``: the ay row of C and Cd (4 entries, arrays ``(nb, nw)`` or numbers);
     ``d``: all five rows of D (``n_inputs`` entries each, numbers or arrays); tangents
     ``dc`` (4 arrays ``(nb, npar, nw)``, or None) and ``dd`` (rows like ``d``, or None).
+    ``gain`` multiplies the whole ay row (C, Cd, D and their tangents): the entries are
+    kept without it so that coefficient arrays serve as they are.
     """
 
     c: tuple
@@ -43,12 +50,14 @@ class OutputRows:
     d: list
     dc: tuple | None = None
     dd: list | None = None
+    gain: float = 1.0
 
 
 class Workspace:
     """Arrays one model evaluation builds, with their tangents (see the module docstring).
 
-    ``n_inputs`` counts the control inputs and any disturbance inputs after them.
+    ``n_inputs`` counts the control inputs and any disturbance inputs after them;
+    ``rigid`` (:class:`~bayeslat.model.equations.RigidBody`) is set by the model.
     """
 
     def __init__(self, omega: np.ndarray, nb: int, npar: int, jacobian: bool,
@@ -60,6 +69,7 @@ class Workspace:
         self.Cu = component_major((3, n_inputs), (nb, nw))
         self.dCx = component_major((3, 4), (nb, npar, nw)) if jacobian else None
         self.dCu = component_major((3, n_inputs), (nb, npar, nw)) if jacobian else None
+        self.rigid: RigidBody | None = None
         self.A = self.B = self.dA = self.dB = None
         self.rows: OutputRows | None = None
         self.C = self.Cd = self.D = None
@@ -68,6 +78,33 @@ class Workspace:
     @property
     def jacobian(self) -> bool:
         return self.dCx is not None
+
+    def dense_state(self) -> "Workspace":
+        """Build A, B (and tangents) as arrays: ``A = s M - F_kin - Q Cx``, ``B = Q Cu`` in
+        the rows beta, p, r, the kinematic roll-angle row and no input in it."""
+        if self.A is not None:
+            return self
+        rb, nb, nw, nu = self.rigid, self.nb, self.omega.size, self.n_inputs
+        # complex, so the products below run without a per-element cast of Q
+        Qc = rb.Q.astype(complex)[:, None, None, None]
+        A = np.empty((4, 4, nb, nw), complex)
+        np.multiply(-Qc, entries_first(self.Cx), out=A[:3])
+        A += rb.A0[:, :, None, :]
+        A[3] = rb.A0[3, :, None, :]
+        B = np.empty((4, nu, nb, nw), complex)
+        np.multiply(Qc, entries_first(self.Cu), out=B[:3])
+        B[3] = 0
+        self.A, self.B = entries_last(A), entries_last(B)
+        if self.jacobian:
+            Qt = Qc[..., None]
+            dA = np.empty((4, 4, nb, self.npar, nw), complex)
+            np.multiply(-Qt, entries_first(self.dCx), out=dA[:3])
+            dA[3] = 0
+            dB = np.empty((4, nu, nb, self.npar, nw), complex)
+            np.multiply(Qt, entries_first(self.dCu), out=dB[:3])
+            dB[3] = 0
+            self.dA, self.dB = entries_last(dA), entries_last(dB)
+        return self
 
     def dense_outputs(self) -> "Workspace":
         """Build C, Cd, D (and tangents) as arrays, for a system piece to change them."""
@@ -84,13 +121,15 @@ class Workspace:
             buf = np.zeros((5, cols) + (tlead if tangent else lead), complex)
             for i, row in enumerate(table or ()):
                 for j, entry in enumerate(row):
-                    if not _is_zero(entry):
+                    if not is_zero(entry):
                         buf[i, j] = entry
+            buf[4] *= r.gain
             setattr(self, name, entries_last(buf))
         return self
 
     def output_entries(self):
-        """C, Cd, D as nested lists of entries ``[row][col]``, and their tangents.
+        """C, Cd, D as nested lists of entries ``[row][col]``, their tangents, and the
+        gain of each row.
 
         Entries are numbers (0 and 1 where the form is known) or arrays ``(nb, nw)``;
         tangent entries arrays ``(npar, nb, nw)`` (None without a Jacobian).
@@ -104,7 +143,7 @@ class Workspace:
                 tangents = (_row4([swap(e) for e in r.dc] if r.dc is not None else [0.0] * 4),
                             _row4([0.0] * 4),
                             [[swap(e) for e in row] for row in r.dd])
-            return values, tangents
+            return values, tangents, (1.0,) * 4 + (r.gain,)
 
         def table(arr, cols, tangent=False):
             return [[arr[..., i, j].swapaxes(0, 1) if tangent else arr[..., i, j]
@@ -114,7 +153,7 @@ class Workspace:
         values = (table(self.C, 4), table(self.Cd, 4), table(self.D, nu))
         tangents = ((table(self.dC, 4, True), table(self.dCd, 4, True),
                      table(self.dD, nu, True)) if self.jacobian else None)
-        return values, tangents
+        return values, tangents, (1.0,) * 5
 
 
 def _swapped(entry):
@@ -131,12 +170,24 @@ def _row4(row4) -> list:
     return [[0.0] * 4 for _ in range(4)] + [list(row4)]
 
 
-def _is_zero(entry) -> bool:
-    return isinstance(entry, float) and entry == 0
+def input_columns(U: np.ndarray) -> list:
+    """The columns of input spectra ``(nw, n)`` as contiguous arrays, a column that is 0
+    (or 1) at every frequency as the number 0.0 (1.0), which the solver skips (does not
+    multiply)."""
+    columns = []
+    for j in range(U.shape[-1]):
+        col = U[..., j]
+        if not col.any():
+            columns.append(0.0)
+        elif np.all(col == 1):
+            columns.append(1.0)
+        else:
+            columns.append(np.ascontiguousarray(col))
+    return columns
 
 
 class Solver:
-    """One LU factorisation of a workspace's A serving every right-hand side.
+    """One factorisation of a workspace's state equations serving every right-hand side.
 
     :meth:`outputs` gives, for input spectra ``U`` ``(nw, n)`` (zero-padded to the
     workspace's inputs) and a boundary term ``dx`` ``(nb, nw, 4)`` or None,
@@ -146,46 +197,47 @@ class Solver:
     Entry by entry over (batch, frequency) blocks.
     """
 
-    def __init__(self, ws: Workspace, M: np.ndarray):
-        self.ws, self.M = ws, [[float(m) for m in row] for row in M]
-        self.lu = BatchLU(ws.A)
-        self.entries, self.tangents = ws.output_entries()
-        self.has_cd = any(not _is_zero(e) for row in self.entries[1] for e in row)
+    def __init__(self, ws: Workspace):
+        self.ws = ws
+        self.equations = state_equations(ws)
+        self.M = self.equations.M
+        self.entries, self.tangents, self.gains = ws.output_entries()
+        self.has_cd = any(not is_zero(e) for row in self.entries[1] for e in row)
         # rows that are a state itself (the known form: identity row of C, nothing in Cd
         # or D): their output is X_i, with no combination to form
         C, Cd, D = self.entries
         self.plain = tuple(
-            ws.C is None and all(_is_zero(e) for e in Cd[i]) and all(_is_zero(e) for e in D[i])
+            ws.C is None and all(is_zero(e) for e in Cd[i]) and all(is_zero(e) for e in D[i])
             for i in range(5))
 
     def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
-        ws, lu, M = self.ws, self.lu, self.M
-        (C, Cd, D), has_cd = self.entries, self.has_cd
-        U = np.asarray(U)
-        nu = U.shape[-1]
-        u = [U[..., j] for j in range(nu)]
-        rhs = [combine([ws.B[..., i, j] for j in range(nu)], u) for i in range(4)]
-        dxl = None
-        if dx is not None:
-            dxl = [dx[..., j] for j in range(4)]
-            rhs = [rhs[i] - combine(M[i], dxl) for i in range(4)]
-        X = lu.solve_rows(rhs)
+        ws, eq, M = self.ws, self.equations, self.M
+        (C, Cd, D), has_cd, gains = self.entries, self.has_cd, self.gains
+        u = input_columns(np.asarray(U))
+        nu = len(u)
+        dxl = None if dx is None else [dx[..., j] for j in range(4)]
+        shape = (ws.nb, ws.omega.size)
+        Y = np.empty((5,) + shape, complex)
+        # the states solved straight into the outputs they are
+        X = Y[:4] if all(self.plain[:4]) else np.empty((4,) + shape, complex)
+        eq.lu.solve_stack(eq.rhs(X, u, dxl))
         s = ws.s
         xd = None
         if has_cd:
             xd = [s * X[j] if dxl is None else s * X[j] + dxl[j] for j in range(4)]
-        shape = (ws.nb, ws.omega.size)
-        Y = np.empty(shape + (5,), complex)
         for i in range(5):
-            Y[..., i] = X[i] if self.plain[i] else _output_row(
-                C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u)
+            if self.plain[i]:
+                if X is not Y[:4]:
+                    Y[i] = X[i]
+                continue
+            Y[i] = _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u)
+            if gains[i] != 1:
+                Y[i] *= gains[i]
+        Yl = Y.transpose(1, 2, 0)
         if not jacobian:
-            return Y
+            return Yl
         dC, dCd, dD = self.tangents
-        sens = [combine([ws.dB[..., i, j].swapaxes(0, 1) for j in range(nu)], u)
-                - combine([ws.dA[..., i, j].swapaxes(0, 1) for j in range(4)], X)
-                for i in range(4)]                                    # 4 x (npar, nb, nw)
-        dX = lu.solve_rows(sens)
+        dX = eq.lu.solve_stack(eq.sensitivity(u, X))                    # (4, npar, nb, nw)
         dxd = [s * dX[j] for j in range(4)] if has_cd else None
         xd_all = xd if xd is not None else [s * X[j] if dxl is None else s * X[j] + dxl[j]
                                             for j in range(4)]
@@ -193,20 +245,20 @@ class Solver:
         for i in range(5):
             row = _output_row(C[i], Cd[i] if has_cd else None, None, dX, dxd, None)
             row = _plus(_plus(row, combine(dC[i], X)), combine(dD[i][:nu], u))
-            if any(not _is_zero(e) for e in dCd[i]):
+            if any(not is_zero(e) for e in dCd[i]):
                 row = _plus(row, combine(dCd[i], xd_all))
-            dY[..., i, :] = np.broadcast_to(row, (ws.npar,) + shape).transpose(1, 2, 0)
+            dY[..., i, :] = gains[i] * np.broadcast_to(row, (ws.npar,) + shape).transpose(1, 2, 0)
         if dx is None:
-            return Y, dY, None
+            return Yl, dY, None
         # boundary transfer: unit Dx_k, k on the leading axis
         unit = [np.eye(4)[:, j].astype(complex)[:, None, None] for j in range(4)]
-        dXx = lu.solve_rows([-combine(M[i], unit) for i in range(4)])
+        dXx = eq.lu.solve_stack(eq.rhs(np.empty((4, 4) + shape, complex), [0.0] * nu, unit))
         dxxd = [s * dXx[j] + unit[j] for j in range(4)] if has_cd else None
         dYx = np.empty(shape + (5, 4), complex)
         for i in range(5):
             row = _output_row(C[i], Cd[i] if has_cd else None, None, dXx, dxxd, None)
-            dYx[..., i, :] = np.broadcast_to(row, (4,) + shape).transpose(1, 2, 0)
-        return Y, dY, dYx
+            dYx[..., i, :] = gains[i] * np.broadcast_to(row, (4,) + shape).transpose(1, 2, 0)
+        return Yl, dY, dYx
 
 
 def _output_row(c, cd, d, X, xd, u):
@@ -221,8 +273,8 @@ def _output_row(c, cd, d, X, xd, u):
 
 def _plus(a, b):
     """a + b where either may be the number 0 (an all-zero row of the known form)."""
-    if _is_zero(b):
+    if is_zero(b):
         return a
-    if _is_zero(a):
+    if is_zero(a):
         return b
     return a + b

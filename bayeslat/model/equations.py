@@ -1,0 +1,182 @@
+"""The state equations of one evaluation in the form the solver factorises.
+
+``A(omega) x = B u - M Dx``: in the rows beta, p, r ``A = s M - F_kin - Q Cx`` and
+``B = Q Cu``; the roll-angle row is the kinematics phi' = p + tan(theta0) r, i.e.
+``s phi - p - tan(theta0) r = -Dx_phi`` (no aerodynamic term, no input). The equations are
+held in one of two forms:
+
+- the coefficient form, used when no system piece has asked for the dense matrices: the
+  rows beta, p, r divided by -Q_i, ``(Cx - (s M - F_kin)/Q) x = (M Dx)/Q - Cu u``, built
+  straight from the coefficients (no A or B is formed); its roll-angle row is the
+  kinematic row by construction;
+- the dense form: A and B (and their tangents) as the system pieces left them; the
+  roll-angle row is compared with the kinematic row, entry by entry, before it is used.
+
+Where the roll-angle row is the kinematic row and no frequency is zero, phi is eliminated
+through it (:class:`~bayeslat.model.linalg.ReducedLU`: phi = (rhs_phi + p + tan(theta0) r)
+/ (j omega), then a 3 x 3 factorisation in beta, p, r); otherwise the 4 x 4 factorisation.
+Right-hand sides (inputs, boundary terms, sensitivities) are formed in the row scaling of
+the factorised matrix, so every solution is that of the unscaled equations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayeslat.model.linalg import BatchLU, ReducedLU, combine, entries_first, is_zero
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """The parts of the rigid-body equations fixed by the airplane and the grid.
+
+    ``Q`` (3,) the dynamic-pressure factors, ``M`` (4, 4) the inertia coupling, ``A0 =
+    s M - F_kin`` component-major (4, 4, nw), ``G = A0[:3] / Q`` (3, 4, nw) for the
+    coefficient form, and ``s_inverse = 1/(j omega)`` (None when a frequency is zero: phi
+    cannot be eliminated there).
+    """
+
+    Q: np.ndarray
+    M: np.ndarray
+    F_kin: np.ndarray
+    A0: np.ndarray
+    G: np.ndarray
+    s_inverse: np.ndarray | None
+
+    @classmethod
+    def on_grid(cls, Q: np.ndarray, M: np.ndarray, F_kin: np.ndarray,
+                omega: np.ndarray) -> "RigidBody":
+        s = 1j * omega
+        A0 = np.ascontiguousarray(np.moveaxis(s[:, None, None] * M - F_kin, 0, -1))
+        G = np.ascontiguousarray(A0[:3] / Q[:, None, None])
+        s_inverse = 1.0 / s if np.all(omega != 0) else None
+        return cls(Q, M, F_kin, A0, G, s_inverse)
+
+    @property
+    def reducible(self) -> bool:
+        """Whether the roll-angle row of A0 is constant but for its own entry s: phi can be
+        eliminated through it (M's roll-angle row is the unit row, no frequency is 0)."""
+        unit = np.zeros(4)
+        unit[3] = 1.0
+        return self.s_inverse is not None and np.array_equal(self.M[3], unit)
+
+    @property
+    def kinematic_row(self) -> tuple[float, float, float]:
+        """The roll-angle row's coefficients of beta, p, r: ``-F_kin[3, :3]``."""
+        return tuple(float(-f) for f in self.F_kin[3, :3])
+
+
+def state_equations(ws) -> "CoefficientEquations | DenseEquations":
+    """The workspace's state equations: the dense form if A was built, else the
+    coefficient form (see the module docstring)."""
+    return CoefficientEquations(ws) if ws.A is None else DenseEquations(ws)
+
+
+def _input_terms(out: np.ndarray, P: np.ndarray, u: list) -> None:
+    """out[i] = sum_j P[i, j] u_j for P component-major ``(rows, nu, ...)``; an input
+    column that is the number 0 is skipped and the number 1 is not multiplied."""
+    first = True
+    for j, uj in enumerate(u):
+        if is_zero(uj):
+            continue
+        if first:
+            if isinstance(uj, float) and uj == 1:
+                out[...] = P[:, j]
+            else:
+                np.multiply(P[:, j], uj, out=out)
+            first = False
+        else:
+            out += P[:, j] if isinstance(uj, float) and uj == 1 else P[:, j] * uj
+    if first:
+        out[...] = 0
+
+
+def _boundary_rows(M, dxl) -> list:
+    """(M Dx)_i for the four rows (numbers 0 without a boundary term)."""
+    return [0.0] * 4 if dxl is None else [combine(M[i], dxl) for i in range(4)]
+
+
+class CoefficientEquations:
+    """The coefficient form: rows beta, p, r divided by -Q_i (see the module docstring)."""
+
+    def __init__(self, ws):
+        self.ws, rb = ws, ws.rigid
+        self.M = [[float(m) for m in row] for row in rb.M]
+        cx = entries_first(ws.Cx)
+        lead = np.subtract(cx[:, :3], rb.G[:, :3, None, :])
+        if cx[:, 3].any():
+            phi_column = [cx[i, 3] - rb.G[i, 3] for i in range(3)]
+        else:
+            # G[i, 3] = (s M[i, 3] - F_kin[i, 3]) / Q_i: a number where M[i, 3] = 0
+            phi_column = [float(rb.F_kin[i, 3] / rb.Q[i]) if rb.M[i, 3] == 0 else -rb.G[i, 3]
+                          for i in range(3)]
+        if rb.reducible:
+            self.lu = ReducedLU(lead, phi_column, rb.kinematic_row, rb.s_inverse)
+        else:
+            full = np.empty((4, 4) + lead.shape[2:], complex)
+            full[:3, :3] = lead
+            for i in range(3):
+                full[i, 3] = phi_column[i]
+            full[3] = rb.A0[3, :, None, :]
+            self.lu = BatchLU.in_place(full)
+
+    def rhs(self, out: np.ndarray, u: list, dxl) -> np.ndarray:
+        """``(M Dx)_i / Q_i - (Cu u)_i`` in rows beta, p, r and ``-Dx_phi``, into ``out``
+        (4, ...); returns ``out``."""
+        ws, Q = self.ws, self.ws.rigid.Q
+        _input_terms(out[:3], entries_first(ws.Cu), u)
+        mdx = _boundary_rows(self.M, dxl)
+        for i in range(3):
+            if is_zero(mdx[i]):
+                np.negative(out[i], out=out[i])
+            else:
+                np.subtract(mdx[i] * (1.0 / Q[i]), out[i], out=out[i])
+        out[3] = -mdx[3]
+        return out
+
+    def sensitivity(self, u: list, X) -> np.ndarray:
+        """``-(dCu u + dCx X)`` in rows beta, p, r and 0 for phi: (4, npar, nb, nw)."""
+        ws = self.ws
+        dcx, dcu = entries_first(ws.dCx), entries_first(ws.dCu)
+        out = np.zeros((4, ws.npar, ws.nb, ws.omega.size), complex)
+        for i in range(3):
+            total = combine([dcu[i, j].swapaxes(0, 1) for j in range(len(u))], u)
+            total = total + combine([dcx[i, j].swapaxes(0, 1) for j in range(4)], X)
+            np.negative(total, out=out[i])
+        return out
+
+
+class DenseEquations:
+    """The dense form: A x = B u - M Dx as built and changed by the system pieces."""
+
+    def __init__(self, ws):
+        self.ws, rb = ws, ws.rigid
+        self.M = [[float(m) for m in row] for row in rb.M]
+        A = entries_first(ws.A)
+        kinematic = rb.reducible and np.array_equal(
+            A[3], np.broadcast_to(rb.A0[3, :, None, :], A[3].shape))
+        if kinematic:
+            phi_column = [A[i, 3] if A[i, 3].any() else 0.0 for i in range(3)]
+            self.lu = ReducedLU(A[:3, :3].copy(), phi_column, rb.kinematic_row, rb.s_inverse)
+        else:
+            self.lu = BatchLU(ws.A)
+
+    def rhs(self, out: np.ndarray, u: list, dxl) -> np.ndarray:
+        """``B u - M Dx`` into ``out`` (4, ...); returns ``out``."""
+        _input_terms(out, entries_first(self.ws.B), u)
+        for i, m in enumerate(_boundary_rows(self.M, dxl)):
+            if not is_zero(m):
+                out[i] -= m
+        return out
+
+    def sensitivity(self, u: list, X) -> np.ndarray:
+        """``dB u - dA X``: (4, npar, nb, nw)."""
+        ws = self.ws
+        dA, dB = entries_first(ws.dA), entries_first(ws.dB)
+        out = np.empty((4, ws.npar, ws.nb, ws.omega.size), complex)
+        for i in range(4):
+            out[i] = (combine([dB[i, j].swapaxes(0, 1) for j in range(len(u))], u)
+                      - combine([dA[i, j].swapaxes(0, 1) for j in range(4)], X))
+        return out
