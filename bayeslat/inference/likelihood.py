@@ -129,20 +129,27 @@ class Likelihood(ParameterVector):
     def residuals(self, theta: np.ndarray) -> np.ndarray:
         """v = Z - Y(theta): ``(m, 5)`` for one theta or ``(nb, m, 5)`` for a batch."""
         theta = np.asarray(theta, dtype=float)
+        v = np.ascontiguousarray(self._residual_components(theta).transpose(1, 2, 0))
+        return v[0] if theta.ndim == 1 else v
+
+    def _residual_components(self, theta: np.ndarray) -> np.ndarray:
+        """v = Z - Y(theta) output by output: ``(5, nb, m)`` (each output's residuals one
+        contiguous block, as the model's solver produces them)."""
         th, Dx = self._split(theta)
         data = self.data
+        Z = data.Z.T[:, None, :]
         # Blocks of at most _BLOCK_POINTS walker-frequency pairs keep every temporary
         # array small enough for the allocator to reuse (no fresh pages per call).
         step = max(1, _BLOCK_POINTS // data.m)
-        v = np.empty((th.shape[0],) + data.Z.shape, complex)
+        v = np.empty((Z.shape[0], th.shape[0], data.m), complex)
         for i in range(0, th.shape[0], step):
             block = slice(i, i + step)
             Y = self.model.response(th[block], data.omega, data.U,
                                     None if Dx is None else Dx[block], duration=data.duration)
-            np.subtract(data.Z, Y, out=v[block])
+            np.subtract(Z, np.moveaxis(Y, -1, 0), out=v[:, block])
         if self.mask is not None:
-            v *= self.mask
-        return v[0] if theta.ndim == 1 else v
+            v *= self.mask.T[:, None, :]
+        return v
 
     def residuals_and_jacobian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals (m, 5) and dY/dtheta (m, 5, n) for one theta, exact sensitivities.
@@ -174,15 +181,20 @@ class Likelihood(ParameterVector):
 
     def per_frequency_loglike(self, theta: np.ndarray, S: np.ndarray) -> np.ndarray:
         """ln p_k = -v_k^H S^{-1} v_k - ln det(pi S): ``(m,)`` or ``(nb, m)``."""
-        v = self.residuals(theta)
+        theta = np.asarray(theta, dtype=float)
+        v = self._residual_components(theta)                        # (5, nb, m)
         Sinv, logdet, diagonal = self._weights(S)
         # einsum's own loops rather than matmul: no BLAS threads in the hot path
         if diagonal is not None:
-            quad = np.einsum("...i,i->...", v.real ** 2 + v.imag ** 2, diagonal)
+            # real and imaginary parts side by side: sum_i S^-1_ii (re^2, im^2), then pairs
+            parts = v.view(float)
+            both = np.einsum("ibk,ibk,i->bk", parts, parts, diagonal)
+            quad = both[:, 0::2] + both[:, 1::2]
         else:
-            quad = np.real(np.einsum("...i,...i->...", v.conj(),
-                                     np.einsum("...j,ij->...i", v, Sinv)))
-        return -quad - logdet
+            quad = np.real(np.einsum("ibk,ibk->bk", v.conj(),
+                                     np.einsum("ij,jbk->ibk", Sinv, v)))
+        out = -quad - logdet
+        return out[0] if theta.ndim == 1 else out
 
     def _weights(self, S: np.ndarray):
         """S^{-1}, ln det(pi S) and, for a diagonal S, the diagonal of S^{-1} (cached)."""
@@ -219,9 +231,11 @@ class Likelihood(ParameterVector):
 
     def marginal_loglike(self, theta: np.ndarray) -> np.ndarray:
         """S marginalised with a Jeffreys prior (diagonal S): -m sum_i ln sum_k |v_ik|^2."""
-        v = self.residuals(theta)
-        m = v.shape[-2]
-        return -m * np.log(np.sum(np.abs(v) ** 2, axis=-2)).sum(axis=-1)
+        theta = np.asarray(theta, dtype=float)
+        parts = self._residual_components(theta).view(float)          # (5, nb, 2m)
+        m = parts.shape[-1] // 2
+        out = -m * np.log(np.einsum("ibk,ibk->bi", parts, parts)).sum(axis=-1)
+        return out[0] if theta.ndim == 1 else out
 
     def marginal_per_frequency(self, theta: np.ndarray) -> np.ndarray:
         """The Whittle terms per frequency with S at its estimate given theta,

@@ -32,10 +32,14 @@ from bayeslat.model.linalg import BatchLU, ReducedLU, combine, entries_first, is
 class RigidBody:
     """The parts of the rigid-body equations fixed by the airplane and the grid.
 
-    ``Q`` (3,) the dynamic-pressure factors, ``M`` (4, 4) the inertia coupling, ``A0 =
-    s M - F_kin`` component-major (4, 4, nw), ``G = A0[:3] / Q`` (3, 4, nw) for the
-    coefficient form, and ``s_inverse = 1/(j omega)`` (None when a frequency is zero: phi
-    cannot be eliminated there).
+    ``Q`` (3,) the dynamic-pressure factors, ``M`` (4, 4) the inertia coupling (also as
+    ``M_rows``, nested floats), ``F_kin`` the kinematics, ``A0 = s M - F_kin``
+    component-major (4, 4, nw); for the coefficient form ``G = A0[:3] / Q`` (3, 4, nw)
+    and ``G_entries``, its non-zero entries of columns beta, p, r as ``(i, j, value)``
+    with value a number where it is the same at every frequency; ``s_inverse = 1/(j
+    omega)`` and ``reducible``: whether phi can be eliminated through the roll-angle row
+    (M's roll-angle row is the unit row, so that row of A0 is ``-F_kin`` but for s in its
+    own column, and no frequency is 0).
     """
 
     Q: np.ndarray
@@ -44,6 +48,9 @@ class RigidBody:
     A0: np.ndarray
     G: np.ndarray
     s_inverse: np.ndarray | None
+    M_rows: tuple
+    G_entries: tuple
+    reducible: bool
 
     @classmethod
     def on_grid(cls, Q: np.ndarray, M: np.ndarray, F_kin: np.ndarray,
@@ -51,16 +58,19 @@ class RigidBody:
         s = 1j * omega
         A0 = np.ascontiguousarray(np.moveaxis(s[:, None, None] * M - F_kin, 0, -1))
         G = np.ascontiguousarray(A0[:3] / Q[:, None, None])
+        entries = []
+        for i in range(3):
+            for j in range(3):
+                if M[i, j] != 0:
+                    entries.append((i, j, G[i, j]))
+                elif F_kin[i, j] != 0:
+                    entries.append((i, j, float(-F_kin[i, j] / Q[i])))
         s_inverse = 1.0 / s if np.all(omega != 0) else None
-        return cls(Q, M, F_kin, A0, G, s_inverse)
-
-    @property
-    def reducible(self) -> bool:
-        """Whether the roll-angle row of A0 is constant but for its own entry s: phi can be
-        eliminated through it (M's roll-angle row is the unit row, no frequency is 0)."""
-        unit = np.zeros(4)
-        unit[3] = 1.0
-        return self.s_inverse is not None and np.array_equal(self.M[3], unit)
+        unit = np.array([0.0, 0.0, 0.0, 1.0])
+        return cls(Q, M, F_kin, A0, G, s_inverse,
+                   M_rows=tuple(tuple(float(m) for m in row) for row in M),
+                   G_entries=tuple(entries),
+                   reducible=s_inverse is not None and np.array_equal(M[3], unit))
 
     @property
     def kinematic_row(self) -> tuple[float, float, float]:
@@ -103,9 +113,11 @@ class CoefficientEquations:
 
     def __init__(self, ws):
         self.ws, rb = ws, ws.rigid
-        self.M = [[float(m) for m in row] for row in rb.M]
+        self.M = rb.M_rows
         cx = entries_first(ws.Cx)
-        lead = np.subtract(cx[:, :3], rb.G[:, :3, None, :])
+        lead = cx[:, :3].copy()
+        for i, j, g in rb.G_entries:
+            lead[i, j] -= g
         if cx[:, 3].any():
             phi_column = [cx[i, 3] - rb.G[i, 3] for i in range(3)]
         else:
@@ -153,7 +165,7 @@ class DenseEquations:
 
     def __init__(self, ws):
         self.ws, rb = ws, ws.rigid
-        self.M = [[float(m) for m in row] for row in rb.M]
+        self.M = rb.M_rows
         A = entries_first(ws.A)
         kinematic = rb.reducible and np.array_equal(
             A[3], np.broadcast_to(rb.A0[3, :, None, :], A[3].shape))

@@ -40,22 +40,36 @@ def is_zero(entry) -> bool:
     return isinstance(entry, float) and entry == 0
 
 
-def combine(coefficients, values):
+def combine(coefficients, values, out: np.ndarray | None = None):
     """sum_j c_j v_j over component lists; a term whose coefficient or value is the number
     0 is skipped and the number 1 is not multiplied (the known structure of the output
-    equation, unit and absent inputs)."""
+    equation, unit and absent inputs). With ``out`` the sum is formed in it (and returned);
+    without, a sum of no terms is the number 0."""
     total = None
     for c, v in zip(coefficients, values):
         if is_zero(c) or is_zero(v):
             continue
-        if isinstance(c, float) and c == 1:
-            term = v
-        elif isinstance(v, float) and v == 1:
-            term = c
+        one_c, one_v = isinstance(c, float) and c == 1, isinstance(v, float) and v == 1
+        if total is None and out is not None:
+            if one_c or one_v:
+                out[...] = v if one_c else c
+            else:
+                np.multiply(c, v, out=out)
+            total = out
+            continue
+        term = v if one_c else (c if one_v else c * v)
+        if total is None:
+            total = term
+        elif total is out:
+            out += term
         else:
-            term = c * v
-        total = term if total is None else total + term
-    return 0.0 if total is None else total
+            total = total + term
+    if total is None:
+        if out is None:
+            return 0.0
+        out[...] = 0
+        return out
+    return total
 
 
 class BatchLU:
@@ -104,20 +118,24 @@ class BatchLU:
         column = a[k:, k]
         size = np.abs(column.real)
         size += np.abs(column.imag)
-        choice = size.argmax(axis=0)
+        best, choice = size[0], None
+        for r in range(1, size.shape[0]):
+            larger = size[r] > best
+            if larger.any():
+                best = np.where(larger, size[r], best)
+                choice = np.where(larger, r, 0 if choice is None else choice)
         swaps: list[tuple[int, np.ndarray | None]] = []
-        if not choice.any():
+        if choice is None:
             return swaps
         for r in range(1, a.shape[0] - k):
             mask = choice == r
-            rows = [k, k + r]
             if mask.all():          # one row is the pivot everywhere: swap the rows whole
                 swaps.append((k + r, None))
-                a[rows, k:] = a[rows[::-1], k:]
             elif mask.any():
                 swaps.append((k + r, mask))
-                pair = a[rows, k:]
-                a[rows, k:] = np.where(mask, pair[::-1], pair)
+            else:
+                continue
+            _swap(a[k, k:], a[k + r, k:], swaps[-1][1])
         return swaps
 
     def solve_stack(self, y: np.ndarray) -> np.ndarray:
@@ -132,8 +150,7 @@ class BatchLU:
         with np.errstate(invalid="ignore", over="ignore"):
             for k in range(n):
                 for r, mask in self._swaps[k]:
-                    pair = y[[k, r]]
-                    y[[k, r]] = pair[::-1] if mask is None else np.where(mask, pair[::-1], pair)
+                    _swap(y[k:k + 1], y[r:r + 1], mask)
                 if k < n - 1:
                     y[k + 1:] -= lift(a[k + 1:, k]) * y[k]
             for k in range(n - 1, -1, -1):
@@ -216,6 +233,13 @@ class ReducedLU:
     def solve_rows(self, rows: Sequence) -> np.ndarray:
         """As :meth:`BatchLU.solve_rows`."""
         return self.solve_stack(stacked(rows, self.shape))
+
+
+def _swap(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None) -> None:
+    """Exchange the entries of a and b in place where ``mask`` (everywhere if None)."""
+    kept = a.copy()
+    np.copyto(a, b, where=True if mask is None else mask)
+    np.copyto(b, kept, where=True if mask is None else mask)
 
 
 def stacked(rows: Sequence, shape: tuple[int, ...]) -> np.ndarray:

@@ -37,6 +37,7 @@ import numpy as np
 from bayeslat.aero.forms import UnsteadyForms, steady_value
 from bayeslat.aero.transforms import fin_buildup_factor, unsteady_terms
 from bayeslat.errors import ModelError
+from bayeslat.model.linalg import entries_first
 from bayeslat.model.memo import BoundedCache, grid_key
 from bayeslat.model.parameters import DERIVATIVE_BOUND, DERIVATIVE_SLOTS, Parameter
 from bayeslat.names import CASES, DERIVATIVE_NAMES
@@ -154,12 +155,13 @@ class LinearDerivatives(Piece):
 
     def apply(self, ws, values, columns, model):
         rate = model.constants.b / (2 * model.constants.U)
+        scales = np.array([rate if DERIVATIVE_SLOTS[d][3] else 1.0 for d in self.derivatives])
+        # complex per walker, broadcast over frequencies without a per-element cast
+        terms = (values * scales).astype(complex)
+        x, u = entries_first(ws.Cx), entries_first(ws.Cu)
         for i, d in enumerate(self.derivatives):
-            matrix, row, col, is_rate = DERIVATIVE_SLOTS[d]
-            target = ws.Cx if matrix == "x" else ws.Cu
-            # complex per walker, broadcast over frequencies without a per-element cast
-            target[:, :, row, col] += ((rate if is_rate else 1.0) * values[:, i]).astype(
-                complex)[:, None]
+            matrix, row, col, _ = DERIVATIVE_SLOTS[d]
+            (x if matrix == "x" else u)[row, col] += terms[:, i, None]
         if ws.jacobian:
             # the tangents of linear terms are constants: one cached block per matrix
             for dtarget, matrix in ((ws.dCx, "x"), (ws.dCu, "u")):
@@ -229,7 +231,8 @@ class UnsteadyTerm(Piece):
         self._cache = BoundedCache()
 
     def increments(self, model, omega: np.ndarray):
-        """Per unit scale: (Cx beta column, Cu da column) increments, (nw, 3) or None."""
+        """Per unit scale: (Cx beta column, Cu da column) increments, component-major
+        ``(3, nw)`` (rows CY, Cl, Cn), or None."""
         def compute():
             full = unsteady_terms(self.forms, self.a_v, self.a_t, omega, case=self.case)
             own = unsteady_terms(self.forms, self.a_v, self.a_t, omega, case=self.relative_to)
@@ -238,19 +241,21 @@ class UnsteadyTerm(Piece):
         P1, P2, P3 = self._cache.get_or_compute(grid_key(omega), compute)
         k = model.constants
         if self.kind_of_term == "sidewash_lag":
-            return np.stack([k.k8 * P1, k.k10 * P1, -k.k11 * P1], axis=-1), None
-        return None, np.stack([-k.k8 * P2, -k.k10 * P2 - k.k9 * P3, k.k11 * P2], axis=-1)
+            return np.stack([k.k8 * P1, k.k10 * P1, -k.k11 * P1]), None
+        return None, np.stack([-k.k8 * P2, -k.k10 * P2 - k.k9 * P3, k.k11 * P2])
 
     def apply(self, ws, values, columns, model):
         dx, du = self.increments(model, ws.omega)
-        scale = values[:, 0][:, None, None] if self.free_scale else 1.0
         column = columns[0] if self.free_scale else -1
         for increment, target, dtarget, col in ((dx, ws.Cx, ws.dCx, 0), (du, ws.Cu, ws.dCu, 1)):
             if increment is None:
                 continue
-            target[:, :, :, col] += scale * increment[None] if self.free_scale else increment[None]
+            # component-major: rows (CY, Cl, Cn) x walkers x frequencies
+            rows = increment[:, None, :]
+            entries = entries_first(target)[:, col]
+            entries += values[:, 0][None, :, None] * rows if self.free_scale else rows
             if ws.jacobian and column >= 0:
-                dtarget[:, column, :, :, col] += increment[None]
+                entries_first(dtarget)[:, col, :, column] += rows
 
     def prepare_simulation(self, setup, values):
         if not self.free_scale:
@@ -319,13 +324,14 @@ class FinBuildup(Piece):
         k = model.constants
         arm = np.array([k.k8, k.k10, -k.k11])
         per_beta, per_da = self.gains(ws.omega)
-        dx, du = per_beta[:, None] * arm, per_da[:, None] * arm
-        scale = values[:, 0][:, None, None] if self.free_scale else 1.0
-        ws.Cx[:, :, :, 0] += scale * dx[None]
-        ws.Cu[:, :, :, 1] += scale * du[None]
+        # component-major: rows (CY, Cl, Cn) x walkers x frequencies
+        dx, du = arm[:, None, None] * per_beta, arm[:, None, None] * per_da
+        scale = values[:, 0][None, :, None] if self.free_scale else 1.0
+        entries_first(ws.Cx)[:, 0] += scale * dx
+        entries_first(ws.Cu)[:, 1] += scale * du
         if ws.jacobian and self.free_scale and columns[0] >= 0:
-            ws.dCx[:, columns[0], :, :, 0] += dx[None]
-            ws.dCu[:, columns[0], :, :, 1] += du[None]
+            entries_first(ws.dCx)[:, 0, :, columns[0]] += dx
+            entries_first(ws.dCu)[:, 1, :, columns[0]] += du
 
     def prepare_simulation(self, setup, values):
         setup.fin_scale = float(values[0]) if self.free_scale else 1.0

@@ -215,6 +215,8 @@ class Solver:
         (C, Cd, D), has_cd, gains = self.entries, self.has_cd, self.gains
         u = input_columns(np.asarray(U))
         nu = len(u)
+        if dx is not None and dx.shape[-2] > 1 and dx.strides[-2] == 0:
+            dx = dx[..., :1, :]     # the same at every frequency: one value per walker
         dxl = None if dx is None else [dx[..., j] for j in range(4)]
         shape = (ws.nb, ws.omega.size)
         Y = np.empty((5,) + shape, complex)
@@ -230,7 +232,7 @@ class Solver:
                 if X is not Y[:4]:
                     Y[i] = X[i]
                 continue
-            Y[i] = _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u)
+            _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u, out=Y[i])
             if gains[i] != 1:
                 Y[i] *= gains[i]
         Yl = Y.transpose(1, 2, 0)
@@ -261,14 +263,16 @@ class Solver:
         return Yl, dY, dYx
 
 
-def _output_row(c, cd, d, X, xd, u):
-    """One output: c . X + cd . xd + d . u (any of cd, d may be None)."""
-    total = combine(c, X)
+def _output_row(c, cd, d, X, xd, u, out=None):
+    """One output: c . X + cd . xd + d . u (any of cd, d may be None), in ``out`` if given."""
+    coefficients, values = list(c), list(X)
     if cd is not None:
-        total = _plus(total, combine(cd, xd))
+        coefficients += list(cd)
+        values += list(xd)
     if d is not None:
-        total = _plus(total, combine(d, u))
-    return total
+        coefficients += list(d)
+        values += list(u)
+    return combine(coefficients, values, out=out)
 
 
 def _plus(a, b):
