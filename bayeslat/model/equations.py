@@ -34,9 +34,8 @@ class RigidBody:
 
     ``Q`` (3,) the dynamic-pressure factors, ``M`` (4, 4) the inertia coupling (also as
     ``M_rows``, nested floats), ``F_kin`` the kinematics, ``A0 = s M - F_kin``
-    component-major (4, 4, nw); for the coefficient form ``G = A0[:3] / Q`` (3, 4, nw)
-    and ``G_entries``, its non-zero entries of columns beta, p, r as ``(i, j, value)``
-    with value a number where it is the same at every frequency; ``s_inverse = 1/(j
+    component-major (4, 4, nw); for the coefficient form ``G = A0[:3] / Q`` (3, 4, nw);
+    ``s_inverse = 1/(j
     omega)`` and ``reducible``: whether phi can be eliminated through the roll-angle row
     (M's roll-angle row is the unit row, so that row of A0 is ``-F_kin`` but for s in its
     own column, and no frequency is 0).
@@ -49,7 +48,6 @@ class RigidBody:
     G: np.ndarray
     s_inverse: np.ndarray | None
     M_rows: tuple
-    G_entries: tuple
     reducible: bool
 
     @classmethod
@@ -58,18 +56,10 @@ class RigidBody:
         s = 1j * omega
         A0 = np.ascontiguousarray(np.moveaxis(s[:, None, None] * M - F_kin, 0, -1))
         G = np.ascontiguousarray(A0[:3] / Q[:, None, None])
-        entries = []
-        for i in range(3):
-            for j in range(3):
-                if M[i, j] != 0:
-                    entries.append((i, j, G[i, j]))
-                elif F_kin[i, j] != 0:
-                    entries.append((i, j, float(-F_kin[i, j] / Q[i])))
         s_inverse = 1.0 / s if np.all(omega != 0) else None
         unit = np.array([0.0, 0.0, 0.0, 1.0])
         return cls(Q, M, F_kin, A0, G, s_inverse,
                    M_rows=tuple(tuple(float(m) for m in row) for row in M),
-                   G_entries=tuple(entries),
                    reducible=s_inverse is not None and np.array_equal(M[3], unit))
 
     @property
@@ -84,25 +74,6 @@ def state_equations(ws) -> "CoefficientEquations | DenseEquations":
     return CoefficientEquations(ws) if ws.A is None else DenseEquations(ws)
 
 
-def _input_terms(out: np.ndarray, P: np.ndarray, u: list) -> None:
-    """out[i] = sum_j P[i, j] u_j for P component-major ``(rows, nu, ...)``; an input
-    column that is the number 0 is skipped and the number 1 is not multiplied."""
-    first = True
-    for j, uj in enumerate(u):
-        if is_zero(uj):
-            continue
-        if first:
-            if isinstance(uj, float) and uj == 1:
-                out[...] = P[:, j]
-            else:
-                np.multiply(P[:, j], uj, out=out)
-            first = False
-        else:
-            out += P[:, j] if isinstance(uj, float) and uj == 1 else P[:, j] * uj
-    if first:
-        out[...] = 0
-
-
 def _boundary_rows(M, dxl) -> list:
     """(M Dx)_i for the four rows (numbers 0 without a boundary term)."""
     return [0.0] * 4 if dxl is None else [combine(M[i], dxl) for i in range(4)]
@@ -114,12 +85,10 @@ class CoefficientEquations:
     def __init__(self, ws):
         self.ws, rb = ws, ws.rigid
         self.M = rb.M_rows
-        cx = entries_first(ws.Cx)
-        lead = cx[:, :3].copy()
-        for i, j, g in rb.G_entries:
-            lead[i, j] -= g
-        if cx[:, 3].any():
-            phi_column = [cx[i, 3] - rb.G[i, 3] for i in range(3)]
+        cx = ws.cx_parts
+        lead = cx.block(slice(0, 3), less=rb.G[:, :3])
+        if not cx.column_is_zero(3):
+            phi_column = [cx.entry(i, 3) - rb.G[i, 3] for i in range(3)]
         else:
             # G[i, 3] = (s M[i, 3] - F_kin[i, 3]) / Q_i: a number where M[i, 3] = 0
             phi_column = [float(rb.F_kin[i, 3] / rb.Q[i]) if rb.M[i, 3] == 0 else -rb.G[i, 3]
@@ -138,7 +107,7 @@ class CoefficientEquations:
         """``(M Dx)_i / Q_i - (Cu u)_i`` in rows beta, p, r and ``-Dx_phi``, into ``out``
         (4, ...); returns ``out``."""
         ws, Q = self.ws, self.ws.rigid.Q
-        _input_terms(out[:3], entries_first(ws.Cu), u)
+        ws.cu_parts.times_inputs(u, out[:3])
         mdx = _boundary_rows(self.M, dxl)
         for i in range(3):
             if is_zero(mdx[i]):
@@ -177,7 +146,9 @@ class DenseEquations:
 
     def rhs(self, out: np.ndarray, u: list, dxl) -> np.ndarray:
         """``B u - M Dx`` into ``out`` (4, ...); returns ``out``."""
-        _input_terms(out, entries_first(self.ws.B), u)
+        B = entries_first(self.ws.B)
+        for i in range(4):
+            combine([B[i, j] for j in range(len(u))], u, out=out[i])
         for i, m in enumerate(_boundary_rows(self.M, dxl)):
             if not is_zero(m):
                 out[i] -= m

@@ -360,11 +360,11 @@ class LateralModel:
             state, kind = name.split("_")
             row_or_col = ("beta", "p", "r").index(state)
             if kind == "gust":
-                entries_first(ws.Cu)[:, col] = entries_first(ws.Cx)[:, row_or_col]
+                ws.cu_parts.copy_column(col, ws.cx_parts, row_or_col)
                 if jacobian:
                     entries_first(ws.dCu)[:, col] = entries_first(ws.dCx)[:, row_or_col]
             else:
-                entries_first(ws.Cu)[row_or_col, col] = 1.0 / self.Q[row_or_col]
+                ws.cu_parts.walker[row_or_col, col] = 1.0 / self.Q[row_or_col]
         self._rigid_body(ws, disturbances)
         if self._staged["system"]:
             # system pieces change A, B, C, Cd, D entry by entry
@@ -390,12 +390,11 @@ class LateralModel:
             d[0][2 + disturbances.index("beta_gust")] = 1.0     # the vane reads beta + beta_g
         if self.ay == "side_force":
             # ay = qS CY/(m g): the gain times the CY row of the coefficients
-            cx = entries_first(ws.Cx)[0]
-            d[4] = list(entries_first(ws.Cu)[0])
+            d[4] = [ws.cu_parts.entry(0, j) for j in range(nu)]
             if jac:
                 dd[4] = list(entries_first(ws.dCu)[0])
             ws.rows = OutputRows(
-                c=tuple(cx[j] if j < 3 or cx[j].any() else 0.0 for j in range(4)),
+                c=tuple(ws.cx_parts.entry(0, j) for j in range(4)),
                 cd=(0.0, 0.0, 0.0, 0.0), d=d,
                 dc=tuple(entries_first(ws.dCx)[0]) if jac else None, dd=dd,
                 gain=k.qbar * k.S / (k.mass * k.g))

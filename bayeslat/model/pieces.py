@@ -133,6 +133,13 @@ class LinearDerivatives(Piece):
         self._parameters = tuple(parameters)
         self.derivatives = tuple(derivatives)
         self._tangent_cache = BoundedCache()
+        # per matrix: which of the parameters, their (row, column) slots, rate or not
+        self._slots = {}
+        for matrix in ("x", "u"):
+            mine = [(i,) + DERIVATIVE_SLOTS[d][1:] for i, d in enumerate(self.derivatives)
+                    if DERIVATIVE_SLOTS[d][0] == matrix]
+            self._slots[matrix] = tuple(np.array(c, dtype=int if k < 3 else bool)
+                                        for k, c in enumerate(zip(*mine))) if mine else None
 
     @classmethod
     def base(cls, values: dict[str, float], fixed: Iterable[str] = (),
@@ -155,13 +162,11 @@ class LinearDerivatives(Piece):
 
     def apply(self, ws, values, columns, model):
         rate = model.constants.b / (2 * model.constants.U)
-        scales = np.array([rate if DERIVATIVE_SLOTS[d][3] else 1.0 for d in self.derivatives])
-        # complex per walker, broadcast over frequencies without a per-element cast
-        terms = (values * scales).astype(complex)
-        x, u = entries_first(ws.Cx), entries_first(ws.Cu)
-        for i, d in enumerate(self.derivatives):
-            matrix, row, col, _ = DERIVATIVE_SLOTS[d]
-            (x if matrix == "x" else u)[row, col] += terms[:, i, None]
+        # the same at every frequency: the walker part of the coefficients
+        for parts, matrix in ((ws.cx_parts, "x"), (ws.cu_parts, "u")):
+            if self._slots[matrix] is not None:
+                which, rows, cols, is_rate = self._slots[matrix]
+                parts.walker[rows, cols] += (values[:, which] * np.where(is_rate, rate, 1.0)).T
         if ws.jacobian:
             # the tangents of linear terms are constants: one cached block per matrix
             for dtarget, matrix in ((ws.dCx, "x"), (ws.dCu, "u")):
@@ -238,24 +243,30 @@ class UnsteadyTerm(Piece):
             own = unsteady_terms(self.forms, self.a_v, self.a_t, omega, case=self.relative_to)
             return tuple(np.asarray(f - o, dtype=complex) for f, o in zip(full, own))
 
-        P1, P2, P3 = self._cache.get_or_compute(grid_key(omega), compute)
         k = model.constants
-        if self.kind_of_term == "sidewash_lag":
-            return np.stack([k.k8 * P1, k.k10 * P1, -k.k11 * P1]), None
-        return None, np.stack([-k.k8 * P2, -k.k10 * P2 - k.k9 * P3, k.k11 * P2])
+
+        def stacked():
+            P1, P2, P3 = self._cache.get_or_compute(grid_key(omega), compute)
+            if self.kind_of_term == "sidewash_lag":
+                return np.stack([k.k8 * P1, k.k10 * P1, -k.k11 * P1]), None
+            return None, np.stack([-k.k8 * P2, -k.k10 * P2 - k.k9 * P3, k.k11 * P2])
+
+        # per grid and airplane (a piece serves models at several flight conditions)
+        return self._cache.get_or_compute((grid_key(omega), k.k8, k.k9, k.k10, k.k11), stacked)
 
     def apply(self, ws, values, columns, model):
         dx, du = self.increments(model, ws.omega)
         column = columns[0] if self.free_scale else -1
-        for increment, target, dtarget, col in ((dx, ws.Cx, ws.dCx, 0), (du, ws.Cu, ws.dCu, 1)):
+        for increment, parts, dtarget, col in ((dx, ws.cx_parts, ws.dCx, 0),
+                                               (du, ws.cu_parts, ws.dCu, 1)):
             if increment is None:
                 continue
-            # component-major: rows (CY, Cl, Cn) x walkers x frequencies
-            rows = increment[:, None, :]
-            entries = entries_first(target)[:, col]
-            entries += values[:, 0][None, :, None] * rows if self.free_scale else rows
+            if self.free_scale:             # a scale per walker times the kernel
+                parts.full_part()[:, col] += values[:, 0][None, :, None] * increment[:, None, :]
+            else:                           # the same for every walker
+                parts.grid[:, col] += increment
             if ws.jacobian and column >= 0:
-                entries_first(dtarget)[:, col, :, column] += rows
+                entries_first(dtarget)[:, col, :, column] += increment[:, None, :]
 
     def prepare_simulation(self, setup, values):
         if not self.free_scale:
@@ -324,14 +335,16 @@ class FinBuildup(Piece):
         k = model.constants
         arm = np.array([k.k8, k.k10, -k.k11])
         per_beta, per_da = self.gains(ws.omega)
-        # component-major: rows (CY, Cl, Cn) x walkers x frequencies
-        dx, du = arm[:, None, None] * per_beta, arm[:, None, None] * per_da
-        scale = values[:, 0][None, :, None] if self.free_scale else 1.0
-        entries_first(ws.Cx)[:, 0] += scale * dx
-        entries_first(ws.Cu)[:, 1] += scale * du
+        # component-major: rows (CY, Cl, Cn) x frequencies
+        dx, du = arm[:, None] * per_beta, arm[:, None] * per_da
+        for parts, increment, col in ((ws.cx_parts, dx, 0), (ws.cu_parts, du, 1)):
+            if self.free_scale:             # a scale per walker times the build-up
+                parts.full_part()[:, col] += values[:, 0][None, :, None] * increment[:, None, :]
+            else:
+                parts.grid[:, col] += increment
         if ws.jacobian and self.free_scale and columns[0] >= 0:
-            entries_first(ws.dCx)[:, 0, :, columns[0]] += dx
-            entries_first(ws.dCu)[:, 1, :, columns[0]] += du
+            entries_first(ws.dCx)[:, 0, :, columns[0]] += dx[:, None, :]
+            entries_first(ws.dCu)[:, 1, :, columns[0]] += du[:, None, :]
 
     def prepare_simulation(self, setup, values):
         setup.fin_scale = float(values[0]) if self.free_scale else 1.0

@@ -1,7 +1,9 @@
 """The arrays of one model evaluation and the output spectra computed from them.
 
 A :class:`Workspace` holds, for a batch of ``nb`` parameter vectors on ``nw``
-frequencies, the coefficient matrices the aerodynamic pieces fill, the rigid-body parts
+frequencies, the coefficient matrices the aerodynamic pieces fill (as
+:class:`CoefficientParts`: per walker, per frequency, and over both only where a term
+needs it), the rigid-body parts
 that turn them into the state equations ``A(omega) x = B u - M Dx``
 (:mod:`bayeslat.model.equations`) and the output equation ``z = C x + Cd x' + D u``, with
 their tangents (d/d free parameter) when a Jacobian is wanted. Shapes: values
@@ -53,11 +55,104 @@ class OutputRows:
     gain: float = 1.0
 
 
+class CoefficientParts:
+    """A coefficient table (rows CY, Cl, Cn x ``cols``) over ``nb`` walkers and ``nw``
+    frequencies, held as the sum of the parts the pieces add to.
+
+    ``walker`` ``(3, cols, nb)`` is the same at every frequency (the derivatives),
+    ``grid`` ``(3, cols, nw)`` the same for every walker (the base model's unsteady
+    kernels), and ``full`` ``(3, cols, nb, nw)`` exists only once a piece asks for it
+    (:meth:`full_part`: a free scale times a kernel). Most entries are then never formed
+    over walkers x frequencies: :meth:`entry` gives one in its cheapest broadcastable
+    form, :meth:`block` a block of the sum; :meth:`array` the whole sum, formed once the
+    pieces are done (read-only).
+    """
+
+    def __init__(self, cols: int, nb: int, nw: int):
+        self.walker = np.zeros((3, cols, nb), complex)
+        self.grid = np.zeros((3, cols, nw), complex)
+        self.full: np.ndarray | None = None
+        self._sum: np.ndarray | None = None
+
+    def full_part(self) -> np.ndarray:
+        """The part over walkers x frequencies (zeros when first asked for)."""
+        if self.full is None:
+            self.full = np.zeros(self.walker.shape + self.grid.shape[-1:], complex)
+        return self.full
+
+    def entry(self, i: int, j: int):
+        """Entry (i, j): the number 0 where no part holds it, else an array broadcasting
+        to ``(nb, nw)``: ``(nb, 1)`` if it depends on the walker only, ``(nw,)`` if on the
+        frequency only."""
+        total = 0.0
+        if self.walker[i, j].any():
+            total = self.walker[i, j][:, None]
+        if self.grid[i, j].any():
+            total = self.grid[i, j] if is_zero(total) else total + self.grid[i, j]
+        if self.full is not None:
+            total = self.full[i, j] if is_zero(total) else total + self.full[i, j]
+        return total
+
+    def column_is_zero(self, j: int) -> bool:
+        """Whether column j is zero in every part (no full part checked entry by entry)."""
+        return self.full is None and not self.walker[:, j].any() and not self.grid[:, j].any()
+
+    def block(self, cols: slice, less: np.ndarray | None = None) -> np.ndarray:
+        """Columns ``cols`` of the sum as a new ``(3, c, nb, nw)`` array, less ``less``
+        ``(3, c, nw)`` (a part the same for every walker) if given."""
+        grid = self.grid[:, cols] if less is None else self.grid[:, cols] - less
+        out = np.add(self.walker[:, cols, :, None], grid[:, :, None, :])
+        if self.full is not None:
+            out += self.full[:, cols]
+        return out
+
+    def array(self) -> np.ndarray:
+        """The whole sum, component-major ``(3, cols, nb, nw)`` (formed once, read-only)."""
+        if self._sum is None:
+            self._sum = self.block(slice(None))
+            self._sum.setflags(write=False)
+        return self._sum
+
+    def copy_column(self, col: int, other: "CoefficientParts", other_col: int) -> None:
+        """Column ``col`` becomes ``other``'s column ``other_col``, part by part."""
+        self.walker[:, col] = other.walker[:, other_col]
+        self.grid[:, col] = other.grid[:, other_col]
+        if other.full is not None:
+            self.full_part()[:, col] = other.full[:, other_col]
+
+    def times_inputs(self, u: list, out: np.ndarray) -> np.ndarray:
+        """``out[i] = sum_j C_ij u_j`` ``(3, nb, nw)`` for input columns ``u`` (arrays
+        ``(nw,)``, or the numbers 0 (skipped) and 1 (not multiplied)); returns ``out``."""
+        grid = combine([self.grid[:, j] for j in range(len(u))], u)       # (3, nw) or 0
+        first = True
+        for j, uj in enumerate(u):
+            if is_zero(uj):
+                continue
+            walker = self.walker[:, j, :, None]
+            if first:
+                np.multiply(walker, uj, out=out)
+                first = False
+            else:
+                out += walker * uj
+        if first:
+            out[...] = 0
+        if not is_zero(grid):
+            out += grid[:, None, :]
+        if self.full is not None:
+            for j, uj in enumerate(u):
+                if not is_zero(uj):
+                    out += self.full[:, j] * uj
+        return out
+
+
 class Workspace:
     """Arrays one model evaluation builds, with their tangents (see the module docstring).
 
     ``n_inputs`` counts the control inputs and any disturbance inputs after them;
-    ``rigid`` (:class:`~bayeslat.model.equations.RigidBody`) is set by the model.
+    ``rigid`` (:class:`~bayeslat.model.equations.RigidBody`) is set by the model. The
+    aerodynamic pieces add to ``cx_parts`` and ``cu_parts`` (:class:`CoefficientParts`
+    of Cx, 3 x 4, and Cu, 3 x n_inputs) and to the tangents ``dCx``, ``dCu``; ``Cx`` and
+    ``Cu`` are the sums, formed when first read.
     """
 
     def __init__(self, omega: np.ndarray, nb: int, npar: int, jacobian: bool,
@@ -65,8 +160,8 @@ class Workspace:
         self.omega, self.s, self.nb, self.npar = omega, 1j * omega, nb, npar
         self.n_inputs = n_inputs
         nw = omega.size
-        self.Cx = component_major((3, 4), (nb, nw))
-        self.Cu = component_major((3, n_inputs), (nb, nw))
+        self.cx_parts = CoefficientParts(4, nb, nw)
+        self.cu_parts = CoefficientParts(n_inputs, nb, nw)
         self.dCx = component_major((3, 4), (nb, npar, nw)) if jacobian else None
         self.dCu = component_major((3, n_inputs), (nb, npar, nw)) if jacobian else None
         self.rigid: RigidBody | None = None
@@ -78,6 +173,16 @@ class Workspace:
     @property
     def jacobian(self) -> bool:
         return self.dCx is not None
+
+    @property
+    def Cx(self) -> np.ndarray:
+        """The coefficients of the states, ``(nb, nw, 3, 4)`` (read-only)."""
+        return entries_last(self.cx_parts.array())
+
+    @property
+    def Cu(self) -> np.ndarray:
+        """The coefficients of the inputs, ``(nb, nw, 3, n_inputs)`` (read-only)."""
+        return entries_last(self.cu_parts.array())
 
     def dense_state(self) -> "Workspace":
         """Build A, B (and tangents) as arrays: ``A = s M - F_kin - Q Cx``, ``B = Q Cu`` in
