@@ -146,7 +146,7 @@ class Likelihood(ParameterVector):
             block = slice(i, i + step)
             Y = self.model.response(th[block], data.omega, data.U,
                                     None if Dx is None else Dx[block], duration=data.duration)
-            np.subtract(Z, np.moveaxis(Y, -1, 0), out=v[:, block])
+            np.subtract(Z, Y.transpose(2, 0, 1), out=v[:, block])
         if self.mask is not None:
             v *= self.mask.T[:, None, :]
         return v

@@ -81,35 +81,45 @@ class BatchLU:
     largest ``|Re| + |Im|`` on or below the diagonal (LAPACK's ``izamax`` choice, the
     first of equals), picked per matrix. An exactly singular matrix gives non-finite
     solutions (no exception), so one bad walker does not abort a batch.
+
+    With ``cramer_tail`` the last 2 x 2 block (the Schur complement left by the pivoted
+    steps) is solved by Cramer's rule instead: no pivot search and one reciprocal (of its
+    determinant) there. Cramer's rule is forward stable for 2 x 2 systems (its error is
+    bounded like that of a backward-stable solver, cond x eps; Higham, Accuracy and
+    Stability of Numerical Algorithms, 2002, sec. 1.10.1), though not backward stable.
     """
 
-    def __init__(self, A: np.ndarray):
+    def __init__(self, A: np.ndarray, *, cramer_tail: bool = False):
         A = np.asarray(A)
         if A.ndim < 2 or A.shape[-1] != A.shape[-2]:
             raise ModelError(f"BatchLU factorises square matrices, not {A.shape[-2:]}")
-        self._factor(np.array(entries_first(A), dtype=complex))
+        self._factor(np.array(entries_first(A), dtype=complex), cramer_tail)
 
     @classmethod
-    def in_place(cls, a: np.ndarray) -> "BatchLU":
+    def in_place(cls, a: np.ndarray, *, cramer_tail: bool = False) -> "BatchLU":
         """Factorise a component-major complex ``(n, n, *batch)`` array, overwriting it."""
         lu = object.__new__(cls)
-        lu._factor(a)
+        lu._factor(a, cramer_tail)
         return lu
 
-    def _factor(self, a: np.ndarray) -> None:
+    def _factor(self, a: np.ndarray, cramer_tail: bool) -> None:
         n = a.shape[0]
-        self.n, self.shape = n, a.shape[2:]
+        # the columns eliminated with pivoting (all, or all but a Cramer 2 x 2 tail)
+        self.n, self.shape, self._m = n, a.shape[2:], n - 2 if cramer_tail and n >= 2 else n
         # per column: (row, mask) swapped with the pivot row where mask (None: everywhere)
         self._swaps: list[list[tuple[int, np.ndarray | None]]] = []
-        self._recip = np.empty((n,) + self.shape, complex)
+        self._recip = np.empty((self._m,) + self.shape, complex)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            for k in range(n):
+            for k in range(self._m):
                 self._swaps.append(self._pivot(a, k) if k < n - 1 else [])
                 np.divide(1.0, a[k, k], out=self._recip[k:k + 1])
                 if k < n - 1:
                     lower = a[k + 1:, k]
                     lower *= self._recip[k]         # the multipliers, kept below the diagonal
                     a[k + 1:, k + 1:] -= lower[:, None] * a[k, None, k + 1:]
+            if self._m < n:
+                t = a[self._m:, self._m:]
+                self._det_inverse = 1.0 / (t[0, 0] * t[1, 1] - t[0, 1] * t[1, 0])
         self._a = a
 
     @staticmethod
@@ -147,13 +157,22 @@ class BatchLU:
         def lift(entries):
             return entries.reshape(entries.shape[:1] + extra + self.shape)
 
+        m = self._m
         with np.errstate(invalid="ignore", over="ignore"):
-            for k in range(n):
+            for k in range(m):
                 for r, mask in self._swaps[k]:
                     _swap(y[k:k + 1], y[r:r + 1], mask)
                 if k < n - 1:
                     y[k + 1:] -= lift(a[k + 1:, k]) * y[k]
-            for k in range(n - 1, -1, -1):
+            if m < n:                       # the 2 x 2 tail by Cramer's rule
+                t, first = a[m:, m:], y[m].copy()
+                y[m] *= t[1, 1]
+                y[m] -= t[0, 1] * y[m + 1]
+                y[m] *= self._det_inverse
+                y[m + 1] *= t[0, 0]
+                y[m + 1] -= t[1, 0] * first
+                y[m + 1] *= self._det_inverse
+            for k in range(m - 1, -1, -1):
                 for j in range(k + 1, n):
                     y[k] -= a[k, j] * y[j]
                 y[k] *= self._recip[k]
@@ -179,10 +198,12 @@ class BatchLU:
     def _expanded(self) -> "BatchLU":
         """The factors with a trailing axis, to broadcast against k right-hand sides."""
         new = object.__new__(BatchLU)
-        new.n, new.shape = self.n, self.shape + (1,)
+        new.n, new.shape, new._m = self.n, self.shape + (1,), self._m
         new._swaps = [[(r, None if m is None else m[..., None]) for r, m in step]
                       for step in self._swaps]
         new._a, new._recip = self._a[..., None], self._recip[..., None]
+        if self._m < self.n:
+            new._det_inverse = self._det_inverse[..., None]
         return new
 
 
@@ -213,21 +234,22 @@ class ReducedLU:
                     lead[i, j] += w
                 elif c != 0:
                     lead[i, j] -= c * w
-        self.lu = BatchLU.in_place(lead)
+        self.lu = BatchLU.in_place(lead, cramer_tail=True)
         self.n, self.shape = self.lu.n + 1, self.lu.shape
 
     def solve_stack(self, y: np.ndarray) -> np.ndarray:
         """Solve in place for right-hand sides stacked ``(n, *extra, *batch)``; returns y."""
         last = y[-1:]
-        for i, w in self._w:
-            y[i:i + 1] -= w * last
-        self.lu.solve_stack(y[:-1])
-        for j, c in enumerate(self.last_row):
-            if c == -1:
-                last += y[j:j + 1]
-            elif c != 0:
-                last -= c * y[j:j + 1]
-        last *= self.d_inverse
+        with np.errstate(invalid="ignore", over="ignore"):
+            for i, w in self._w:
+                y[i:i + 1] -= w * last
+            self.lu.solve_stack(y[:-1])
+            for j, c in enumerate(self.last_row):
+                if c == -1:
+                    last += y[j:j + 1]
+                elif c != 0:
+                    last -= c * y[j:j + 1]
+            last *= self.d_inverse
         return y
 
     def solve_rows(self, rows: Sequence) -> np.ndarray:

@@ -75,6 +75,10 @@ class ParameterSet:
         return _frozen(np.array([p.free for p in self.parameters], dtype=bool))
 
     @cached_property
+    def _free_index(self) -> np.ndarray:
+        return _frozen(np.flatnonzero(self.free_mask))
+
+    @cached_property
     def values(self) -> np.ndarray:
         return _frozen(np.array([p.value for p in self.parameters]))
 
@@ -118,8 +122,8 @@ class ParameterSet:
                 f"theta has {theta.shape[-1]} entries; the model has {mask.sum()} free "
                 f"parameters ({', '.join(self.free_names)})")
         batch = theta.reshape(-1, theta.shape[-1])
-        out = np.broadcast_to(self.values, (batch.shape[0], mask.size)).copy()
-        out[:, mask] = batch
+        out = np.repeat(self.values[None], batch.shape[0], axis=0)
+        out[:, self._free_index] = batch
         return out
 
     def as_dict(self, theta: np.ndarray) -> dict[str, float]:

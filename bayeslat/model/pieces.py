@@ -140,6 +140,7 @@ class LinearDerivatives(Piece):
                     if DERIVATIVE_SLOTS[d][0] == matrix]
             self._slots[matrix] = tuple(np.array(c, dtype=int if k < 3 else bool)
                                         for k, c in enumerate(zip(*mine))) if mine else None
+        self._scales = BoundedCache()
 
     @classmethod
     def base(cls, values: dict[str, float], fixed: Iterable[str] = (),
@@ -166,7 +167,9 @@ class LinearDerivatives(Piece):
         for parts, matrix in ((ws.cx_parts, "x"), (ws.cu_parts, "u")):
             if self._slots[matrix] is not None:
                 which, rows, cols, is_rate = self._slots[matrix]
-                parts.walker[rows, cols] += (values[:, which] * np.where(is_rate, rate, 1.0)).T
+                scale = self._scales.get_or_compute((matrix, rate),
+                                                    lambda: np.where(is_rate, rate, 1.0))
+                parts.walker[rows, cols] += (values[:, which] * scale).T
         if ws.jacobian:
             # the tangents of linear terms are constants: one cached block per matrix
             for dtarget, matrix in ((ws.dCx, "x"), (ws.dCu, "u")):

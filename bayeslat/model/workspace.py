@@ -73,6 +73,7 @@ class CoefficientParts:
         self.grid = np.zeros((3, cols, nw), complex)
         self.full: np.ndarray | None = None
         self._sum: np.ndarray | None = None
+        self._nonzero: tuple[np.ndarray, np.ndarray] | None = None
 
     def full_part(self) -> np.ndarray:
         """The part over walkers x frequencies (zeros when first asked for)."""
@@ -80,14 +81,21 @@ class CoefficientParts:
             self.full = np.zeros(self.walker.shape + self.grid.shape[-1:], complex)
         return self.full
 
+    def _holds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Which entries the walker and grid parts hold, (3, cols) each (read once)."""
+        if self._nonzero is None:
+            self._nonzero = (self.walker.any(axis=-1), self.grid.any(axis=-1))
+        return self._nonzero
+
     def entry(self, i: int, j: int):
         """Entry (i, j): the number 0 where no part holds it, else an array broadcasting
         to ``(nb, nw)``: ``(nb, 1)`` if it depends on the walker only, ``(nw,)`` if on the
         frequency only."""
+        walker, grid = self._holds()
         total = 0.0
-        if self.walker[i, j].any():
+        if walker[i, j]:
             total = self.walker[i, j][:, None]
-        if self.grid[i, j].any():
+        if grid[i, j]:
             total = self.grid[i, j] if is_zero(total) else total + self.grid[i, j]
         if self.full is not None:
             total = self.full[i, j] if is_zero(total) else total + self.full[i, j]
@@ -95,7 +103,8 @@ class CoefficientParts:
 
     def column_is_zero(self, j: int) -> bool:
         """Whether column j is zero in every part (no full part checked entry by entry)."""
-        return self.full is None and not self.walker[:, j].any() and not self.grid[:, j].any()
+        walker, grid = self._holds()
+        return self.full is None and not walker[:, j].any() and not grid[:, j].any()
 
     def block(self, cols: slice, less: np.ndarray | None = None) -> np.ndarray:
         """Columns ``cols`` of the sum as a new ``(3, c, nb, nw)`` array, less ``less``
@@ -121,27 +130,28 @@ class CoefficientParts:
             self.full_part()[:, col] = other.full[:, other_col]
 
     def times_inputs(self, u: list, out: np.ndarray) -> np.ndarray:
-        """``out[i] = sum_j C_ij u_j`` ``(3, nb, nw)`` for input columns ``u`` (arrays
-        ``(nw,)``, or the numbers 0 (skipped) and 1 (not multiplied)); returns ``out``."""
-        grid = combine([self.grid[:, j] for j in range(len(u))], u)       # (3, nw) or 0
-        first = True
-        for j, uj in enumerate(u):
-            if is_zero(uj):
-                continue
-            walker = self.walker[:, j, :, None]
-            if first:
-                np.multiply(walker, uj, out=out)
-                first = False
-            else:
-                out += walker * uj
-        if first:
+        """``out[i] = sum_j C_ij u_j`` ``(3, ...)`` for input columns ``u`` (arrays
+        ``(nw,)``, or the numbers 0 (skipped) and 1 (not multiplied)); returns ``out``.
+
+        Element by element (no BLAS product, whose rounding would depend on the batch
+        size): walker part times inputs, plus the grid part's sum over the inputs.
+        """
+        used = [j for j, uj in enumerate(u) if not is_zero(uj)]
+        if not used:
             out[...] = 0
+            return out
+        for n, j in enumerate(used):
+            walker = self.walker[:, j, :, None]
+            if n == 0:
+                np.multiply(walker, u[j], out=out)
+            else:
+                out += walker * u[j]
+        grid = combine([self.grid[:, j] for j in used], [u[j] for j in used])
         if not is_zero(grid):
             out += grid[:, None, :]
         if self.full is not None:
-            for j, uj in enumerate(u):
-                if not is_zero(uj):
-                    out += self.full[:, j] * uj
+            for j in used:
+                out += self.full[:, j] * u[j]
         return out
 
 
@@ -279,16 +289,9 @@ def input_columns(U: np.ndarray) -> list:
     """The columns of input spectra ``(nw, n)`` as contiguous arrays, a column that is 0
     (or 1) at every frequency as the number 0.0 (1.0), which the solver skips (does not
     multiply)."""
-    columns = []
-    for j in range(U.shape[-1]):
-        col = U[..., j]
-        if not col.any():
-            columns.append(0.0)
-        elif np.all(col == 1):
-            columns.append(1.0)
-        else:
-            columns.append(np.ascontiguousarray(col))
-    return columns
+    nonzero, ones = U.any(axis=0), (U == 1).all(axis=0)
+    return [0.0 if not nonzero[j] else 1.0 if ones[j] else np.ascontiguousarray(U[:, j])
+            for j in range(U.shape[-1])]
 
 
 class Solver:
@@ -307,13 +310,14 @@ class Solver:
         self.equations = state_equations(ws)
         self.M = self.equations.M
         self.entries, self.tangents, self.gains = ws.output_entries()
-        self.has_cd = any(not is_zero(e) for row in self.entries[1] for e in row)
         # rows that are a state itself (the known form: identity row of C, nothing in Cd
         # or D): their output is X_i, with no combination to form
-        C, Cd, D = self.entries
-        self.plain = tuple(
-            ws.C is None and all(is_zero(e) for e in Cd[i]) and all(is_zero(e) for e in D[i])
-            for i in range(5))
+        if ws.C is None:
+            r = ws.rows
+            self.has_cd = any(not is_zero(e) for e in r.cd)
+            self.plain = tuple(all(is_zero(e) for e in r.d[i]) for i in range(4)) + (False,)
+        else:
+            self.has_cd, self.plain = True, (False,) * 5
 
     def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
         ws, eq, M = self.ws, self.equations, self.M
