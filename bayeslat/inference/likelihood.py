@@ -25,6 +25,7 @@ import numpy as np
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.errors import ModelError
 from bayeslat.model.lateral import LateralModel
+from bayeslat.model.memo import BoundedCache
 from bayeslat.names import BOUNDARY_FORMS, NOISE_FORMS, OUTPUT_NAMES, STATE_NAMES
 
 #: walker x frequency pairs evaluated at once by the batched residuals
@@ -78,6 +79,7 @@ class Likelihood(ParameterVector):
         #: mask, use a fixed noise covariance (S estimated from masked residuals is low)
         self.mask = None if mask is None else np.asarray(mask, dtype=float)
         self._weights_cache: tuple | None = None
+        self._rows_cache = BoundedCache(4)
         if boundary == "auto":
             boundary = "none" if data.detrended else ("delta" if data.natural else "ends")
         self.boundary = boundary
@@ -137,16 +139,23 @@ class Likelihood(ParameterVector):
         contiguous block, as the model's solver produces them)."""
         th, Dx = self._split(theta)
         data = self.data
-        Z = data.Z.T[:, None, :]
         # Blocks of at most _BLOCK_POINTS walker-frequency pairs keep every temporary
         # array small enough for the allocator to reuse (no fresh pages per call).
         step = max(1, _BLOCK_POINTS // data.m)
-        v = np.empty((Z.shape[0], th.shape[0], data.m), complex)
-        for i in range(0, th.shape[0], step):
-            block = slice(i, i + step)
+
+        def outputs(block):                     # Y output by output, (5, walkers, m)
             Y = self.model.response(th[block], data.omega, data.U,
                                     None if Dx is None else Dx[block], duration=data.duration)
-            np.subtract(Z, Y.transpose(2, 0, 1), out=v[:, block])
+            return Y.transpose(2, 0, 1)
+
+        if th.shape[0] <= step:                 # one block: the residuals in Y's place
+            v = np.ascontiguousarray(outputs(slice(None)))
+            np.subtract(self._data_rows(v.shape[1]), v, out=v)
+        else:
+            v = np.empty((data.Z.shape[1], th.shape[0], data.m), complex)
+            for i in range(0, th.shape[0], step):
+                Yc = outputs(slice(i, i + step))
+                np.subtract(self._data_rows(Yc.shape[1]), Yc, out=v[:, i:i + step])
         if self.mask is not None:
             v *= self.mask.T[:, None, :]
         return v
@@ -178,6 +187,14 @@ class Likelihood(ParameterVector):
         elif self.noise == "diagonal":
             S = np.real(np.diagonal(S, axis1=-2, axis2=-1))[..., None] * np.eye(S.shape[-1])
         return S
+
+    def _data_rows(self, nb: int) -> np.ndarray:
+        """Z output by output, repeated for ``nb`` walkers: ``(5, nb, m)`` (kept per batch
+        size, so that the residuals are one contiguous subtraction per block)."""
+        Z = self.data.Z
+        # keyed by the array itself (held in the entry, so its id is not reused)
+        return self._rows_cache.get_or_compute((nb, id(Z)), lambda: (np.ascontiguousarray(
+            np.broadcast_to(Z.T[:, None, :], (Z.shape[1], nb, Z.shape[0]))), Z))[0]
 
     def per_frequency_loglike(self, theta: np.ndarray, S: np.ndarray) -> np.ndarray:
         """ln p_k = -v_k^H S^{-1} v_k - ln det(pi S): ``(m,)`` or ``(nb, m)``."""

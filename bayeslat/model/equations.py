@@ -103,17 +103,28 @@ class CoefficientEquations:
             full[3] = rb.A0[3, :, None, :]
             self.lu = BatchLU.in_place(full)
 
-    def rhs(self, out: np.ndarray, u: list, dxl) -> np.ndarray:
-        """``(M Dx)_i / Q_i - (Cu u)_i`` in rows beta, p, r and ``-Dx_phi``, into ``out``
+    def input_terms(self, u: list) -> np.ndarray | None:
+        """``Cu u`` in the rows beta, p, r, ``(3, nb, nw)``; None without inputs."""
+        if all(is_zero(uj) for uj in u):
+            return None
+        ws = self.ws
+        return ws.cu_parts.times_inputs(u, np.empty((3, ws.nb, ws.omega.size), complex))
+
+    def rhs(self, out: np.ndarray, inputs: np.ndarray | None, dxl) -> np.ndarray:
+        """``(M Dx)_i / Q_i - inputs_i`` in rows beta, p, r and ``-Dx_phi``, into ``out``
         (4, ...); returns ``out``."""
-        ws, Q = self.ws, self.ws.rigid.Q
-        ws.cu_parts.times_inputs(u, out[:3])
+        Q = self.ws.rigid.Q
         mdx = _boundary_rows(self.M, dxl)
         for i in range(3):
             if is_zero(mdx[i]):
-                np.negative(out[i], out=out[i])
+                if inputs is None:
+                    out[i] = 0
+                else:
+                    np.negative(inputs[i], out=out[i])
+            elif inputs is None:
+                out[i] = mdx[i] * (1.0 / Q[i])
             else:
-                np.subtract(mdx[i] * (1.0 / Q[i]), out[i], out=out[i])
+                np.subtract(mdx[i] * (1.0 / Q[i]), inputs[i], out=out[i])
         out[3] = -mdx[3]
         return out
 
@@ -144,11 +155,19 @@ class DenseEquations:
         else:
             self.lu = BatchLU(ws.A)
 
-    def rhs(self, out: np.ndarray, u: list, dxl) -> np.ndarray:
-        """``B u - M Dx`` into ``out`` (4, ...); returns ``out``."""
-        B = entries_first(self.ws.B)
+    def input_terms(self, u: list) -> np.ndarray | None:
+        """``B u``, ``(4, nb, nw)``; None without inputs."""
+        if all(is_zero(uj) for uj in u):
+            return None
+        ws, B = self.ws, entries_first(self.ws.B)
+        out = np.empty((4, ws.nb, ws.omega.size), complex)
         for i in range(4):
             combine([B[i, j] for j in range(len(u))], u, out=out[i])
+        return out
+
+    def rhs(self, out: np.ndarray, inputs: np.ndarray | None, dxl) -> np.ndarray:
+        """``inputs - M Dx`` into ``out`` (4, ...); returns ``out``."""
+        out[...] = 0 if inputs is None else inputs
         for i, m in enumerate(_boundary_rows(self.M, dxl)):
             if not is_zero(m):
                 out[i] -= m

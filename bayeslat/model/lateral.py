@@ -390,14 +390,13 @@ class LateralModel:
             d[0][2 + disturbances.index("beta_gust")] = 1.0     # the vane reads beta + beta_g
         if self.ay == "side_force":
             # ay = qS CY/(m g): the gain times the CY row of the coefficients
-            d[4] = [ws.cu_parts.entry(0, j) for j in range(nu)]
             if jac:
                 dd[4] = list(entries_first(ws.dCu)[0])
             ws.rows = OutputRows(
                 c=tuple(ws.cx_parts.entry(0, j) for j in range(4)),
                 cd=(0.0, 0.0, 0.0, 0.0), d=d,
                 dc=tuple(entries_first(ws.dCx)[0]) if jac else None, dd=dd,
-                gain=k.qbar * k.S / (k.mass * k.g))
+                gain=k.qbar * k.S / (k.mass * k.g), d_inputs_row=0)
         else:
             ws.rows = OutputRows(
                 c=(0.0, -k.U / k.g * math.sin(k.alpha0), k.U / k.g * math.cos(k.alpha0),

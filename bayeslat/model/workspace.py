@@ -41,10 +41,13 @@ class OutputRows:
     """The output equation's known form before any system piece.
 
     ``c``, ``cd``: the ay row of C and Cd (4 entries, arrays ``(nb, nw)`` or numbers);
-    ``d``: all five rows of D (``n_inputs`` entries each, numbers or arrays); tangents
+    ``d``: all five rows of D (``n_inputs`` entries each, numbers or arrays; the ay row
+    is row ``d_inputs_row`` of Cu instead where that is set); tangents
     ``dc`` (4 arrays ``(nb, npar, nw)``, or None) and ``dd`` (rows like ``d``, or None).
     ``gain`` multiplies the whole ay row (C, Cd, D and their tangents): the entries are
-    kept without it so that coefficient arrays serve as they are.
+    kept without it so that coefficient arrays serve as they are. ``d_inputs_row``: where
+    the ay row of D is that row of Cu (the side-force form), the solver takes its D u from
+    the input terms the state equations form anyway (and dense D from the parts).
     """
 
     c: tuple
@@ -53,6 +56,7 @@ class OutputRows:
     dc: tuple | None = None
     dd: list | None = None
     gain: float = 1.0
+    d_inputs_row: int | None = None
 
 
 class CoefficientParts:
@@ -110,7 +114,15 @@ class CoefficientParts:
         """Columns ``cols`` of the sum as a new ``(3, c, nb, nw)`` array, less ``less``
         ``(3, c, nw)`` (a part the same for every walker) if given."""
         grid = self.grid[:, cols] if less is None else self.grid[:, cols] - less
-        out = np.add(self.walker[:, cols, :, None], grid[:, :, None, :])
+        walker = self.walker[:, cols]
+        out = np.empty(walker.shape + grid.shape[-1:], complex)
+        # an entry the same at every frequency is one value per walker: copied, not added
+        constant = (grid == grid[..., :1]).all(axis=-1)
+        for i, j in np.ndindex(*constant.shape):
+            if constant[i, j]:
+                out[i, j] = (walker[i, j] + grid[i, j, 0])[:, None]
+            else:
+                np.add(walker[i, j, :, None], grid[i, j], out=out[i, j])
         if self.full is not None:
             out += self.full[:, cols]
         return out
@@ -227,9 +239,12 @@ class Workspace:
             return self
         lead, tlead = (self.nb, self.omega.size), (self.nb, self.npar, self.omega.size)
         r, nu = self.rows, self.n_inputs
+        d = r.d
+        if r.d_inputs_row is not None:
+            d = d[:4] + [[self.cu_parts.entry(r.d_inputs_row, j) for j in range(nu)]]
         for name, cols, table, tangent in (
                 ("C", 4, _c_table(r.c), False), ("Cd", 4, _row4(r.cd), False),
-                ("D", nu, r.d, False), ("dC", 4, _row4(r.dc or [0.0] * 4), True),
+                ("D", nu, d, False), ("dC", 4, _row4(r.dc or [0.0] * 4), True),
                 ("dCd", 4, _row4([0.0] * 4), True), ("dD", nu, r.dd, True)):
             if tangent and not self.jacobian:
                 continue
@@ -306,16 +321,20 @@ class Solver:
     """
 
     def __init__(self, ws: Workspace):
+        if ws.A is not None:
+            ws.dense_outputs()      # the dense form's outputs are dense too
         self.ws = ws
         self.equations = state_equations(ws)
         self.M = self.equations.M
         self.entries, self.tangents, self.gains = ws.output_entries()
         # rows that are a state itself (the known form: identity row of C, nothing in Cd
         # or D): their output is X_i, with no combination to form
+        self.ay_inputs_row = None
         if ws.C is None:
             r = ws.rows
             self.has_cd = any(not is_zero(e) for e in r.cd)
             self.plain = tuple(all(is_zero(e) for e in r.d[i]) for i in range(4)) + (False,)
+            self.ay_inputs_row = r.d_inputs_row     # the coefficient form's inputs: Cu u
         else:
             self.has_cd, self.plain = True, (False,) * 5
 
@@ -331,7 +350,8 @@ class Solver:
         Y = np.empty((5,) + shape, complex)
         # the states solved straight into the outputs they are
         X = Y[:4] if all(self.plain[:4]) else np.empty((4,) + shape, complex)
-        eq.lu.solve_stack(eq.rhs(X, u, dxl))
+        inputs = eq.input_terms(u)
+        eq.lu.solve_stack(eq.rhs(X, inputs, dxl))
         s = ws.s
         xd = None
         if has_cd:
@@ -341,7 +361,12 @@ class Solver:
                 if X is not Y[:4]:
                     Y[i] = X[i]
                 continue
-            _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u, out=Y[i])
+            if i == 4 and self.ay_inputs_row is not None:
+                _output_row(C[i], Cd[i] if has_cd else None, None, X, xd, None, out=Y[i])
+                if inputs is not None:
+                    Y[i] += inputs[self.ay_inputs_row]
+            else:
+                _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u, out=Y[i])
             if gains[i] != 1:
                 Y[i] *= gains[i]
         Yl = Y.transpose(1, 2, 0)
@@ -363,7 +388,7 @@ class Solver:
             return Yl, dY, None
         # boundary transfer: unit Dx_k, k on the leading axis
         unit = [np.eye(4)[:, j].astype(complex)[:, None, None] for j in range(4)]
-        dXx = eq.lu.solve_stack(eq.rhs(np.empty((4, 4) + shape, complex), [0.0] * nu, unit))
+        dXx = eq.lu.solve_stack(eq.rhs(np.empty((4, 4) + shape, complex), None, unit))
         dxxd = [s * dXx[j] + unit[j] for j in range(4)] if has_cd else None
         dYx = np.empty(shape + (5, 4), complex)
         for i in range(5):
