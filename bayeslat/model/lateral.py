@@ -293,9 +293,10 @@ class LateralModel:
             nd = len(disturbances)
             parts = []
             for k in range(nd):
-                e = np.zeros((omega.size, 2 + nd))
-                e[:, 2 + k] = 1.0
-                parts.append(solver.outputs(e, None, jacobian))
+                # a unit spectrum of disturbance k alone, as numbers the solver skips
+                unit = [0.0] * (2 + nd)
+                unit[2 + k] = 1.0
+                parts.append(solver.outputs(unit, None, jacobian))
             if jacobian:
                 G = np.stack([p[0] for p in parts], axis=-1)
                 dG = np.stack([p[1] for p in parts], axis=-2)

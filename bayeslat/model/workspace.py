@@ -115,14 +115,11 @@ class CoefficientParts:
         ``(3, c, nw)`` (a part the same for every walker) if given."""
         grid = self.grid[:, cols] if less is None else self.grid[:, cols] - less
         walker = self.walker[:, cols]
+        # a broadcast copy, then a sum broadcast along the walkers: cheaper than one
+        # ufunc call broadcasting both parts
         out = np.empty(walker.shape + grid.shape[-1:], complex)
-        # an entry the same at every frequency is one value per walker: copied, not added
-        constant = (grid == grid[..., :1]).all(axis=-1)
-        for i, j in np.ndindex(*constant.shape):
-            if constant[i, j]:
-                out[i, j] = (walker[i, j] + grid[i, j, 0])[:, None]
-            else:
-                np.add(walker[i, j, :, None], grid[i, j], out=out[i, j])
+        out[...] = walker[..., None]
+        out += grid[:, :, None, :]
         if self.full is not None:
             out += self.full[:, cols]
         return out
@@ -300,20 +297,19 @@ def _row4(row4) -> list:
     return [[0.0] * 4 for _ in range(4)] + [list(row4)]
 
 
-def input_columns(U: np.ndarray) -> list:
-    """The columns of input spectra ``(nw, n)`` as contiguous arrays, a column that is 0
-    (or 1) at every frequency as the number 0.0 (1.0), which the solver skips (does not
-    multiply)."""
-    nonzero, ones = U.any(axis=0), (U == 1).all(axis=0)
-    return [0.0 if not nonzero[j] else 1.0 if ones[j] else np.ascontiguousarray(U[:, j])
-            for j in range(U.shape[-1])]
+def input_columns(U) -> list:
+    """Input spectra ``(nw, n)`` as a list of contiguous columns; a list is taken as the
+    columns themselves, where the numbers 0 and 1 stand for a spectrum that is 0 (skipped)
+    or 1 (not multiplied) at every frequency."""
+    return list(U) if isinstance(U, list) else list(np.ascontiguousarray(np.asarray(U).T))
 
 
 class Solver:
     """One factorisation of a workspace's state equations serving every right-hand side.
 
     :meth:`outputs` gives, for input spectra ``U`` ``(nw, n)`` (zero-padded to the
-    workspace's inputs) and a boundary term ``dx`` ``(nb, nw, 4)`` or None,
+    workspace's inputs; or its columns as a list, see :func:`input_columns`) and a
+    boundary term ``dx`` ``(nb, nw, 4)`` or None,
     ``Y = (C + s Cd) X + Cd Dx + D U`` ``(nb, nw, 5)``; with ``jacobian`` also ``dY``
     ``(nb, nw, 5, npar)`` and the boundary transfer ``dY/dDx`` ``(nb, nw, 5, 4)`` (None
     without a boundary term).
@@ -341,7 +337,7 @@ class Solver:
     def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
         ws, eq, M = self.ws, self.equations, self.M
         (C, Cd, D), has_cd, gains = self.entries, self.has_cd, self.gains
-        u = input_columns(np.asarray(U))
+        u = input_columns(U)
         nu = len(u)
         if dx is not None and dx.shape[-2] > 1 and dx.strides[-2] == 0:
             dx = dx[..., :1, :]     # the same at every frequency: one value per walker
