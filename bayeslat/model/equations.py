@@ -128,6 +128,15 @@ class CoefficientEquations:
         out[3] = -mdx[3]
         return out
 
+    def state_column(self, out: np.ndarray, j: int) -> np.ndarray:
+        """A0's column j in this form's rows, ``-G[:, j]`` and ``A0[3, j]``, into ``out``
+        (4, ...); returns ``out``."""
+        rb = self.ws.rigid
+        for i in range(3):
+            out[i] = -rb.G[i, j]
+        out[3] = rb.A0[3, j]
+        return out
+
     def sensitivity(self, u: list, X) -> np.ndarray:
         """``-(dCu u + dCx X)`` in rows beta, p, r and 0 for phi: (4, npar, nb, nw)."""
         ws = self.ws

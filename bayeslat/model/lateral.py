@@ -362,6 +362,7 @@ class LateralModel:
             row_or_col = ("beta", "p", "r").index(state)
             if kind == "gust":
                 ws.cu_parts.copy_column(col, ws.cx_parts, row_or_col)
+                ws.state_columns[col] = row_or_col
                 if jacobian:
                     entries_first(ws.dCu)[:, col] = entries_first(ws.dCx)[:, row_or_col]
             else:

@@ -184,6 +184,8 @@ class Workspace:
         self.dCx = component_major((3, 4), (nb, npar, nw)) if jacobian else None
         self.dCu = component_major((3, n_inputs), (nb, npar, nw)) if jacobian else None
         self.rigid: RigidBody | None = None
+        #: input columns that are a column j of Cx (a gust in state j): {column: j}
+        self.state_columns: dict[int, int] = {}
         self.A = self.B = self.dA = self.dB = None
         self.rows: OutputRows | None = None
         self.C = self.Cd = self.D = None
@@ -323,16 +325,20 @@ class Solver:
         self.equations = state_equations(ws)
         self.M = self.equations.M
         self.entries, self.tangents, self.gains = ws.output_entries()
-        # rows that are a state itself (the known form: identity row of C, nothing in Cd
-        # or D): their output is X_i, with no combination to form
+        self.known_form = ws.C is None
         self.ay_inputs_row = None
-        if ws.C is None:
-            r = ws.rows
-            self.has_cd = any(not is_zero(e) for e in r.cd)
-            self.plain = tuple(all(is_zero(e) for e in r.d[i]) for i in range(4)) + (False,)
-            self.ay_inputs_row = r.d_inputs_row     # the coefficient form's inputs: Cu u
+        if self.known_form:
+            self.has_cd = any(not is_zero(e) for e in ws.rows.cd)
+            self.ay_inputs_row = ws.rows.d_inputs_row     # the coefficient form's: Cu u
         else:
-            self.has_cd, self.plain = True, (False,) * 5
+            self.has_cd = True
+
+    def _gust(self, u: list) -> int | None:
+        """The state j when ``u`` is a unit spectrum of a gust in state j and the equations
+        are in coefficient form (B as the coefficients give it), else None."""
+        if not self.ws.state_columns or self.ws.A is not None:
+            return None
+        return self.ws.state_columns.get(_unit_column(u))
 
     def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
         ws, eq, M = self.ws, self.equations, self.M
@@ -344,23 +350,42 @@ class Solver:
         dxl = None if dx is None else [dx[..., j] for j in range(4)]
         shape = (ws.nb, ws.omega.size)
         Y = np.empty((5,) + shape, complex)
-        # the states solved straight into the outputs they are
-        X = Y[:4] if all(self.plain[:4]) else np.empty((4,) + shape, complex)
-        inputs = eq.input_terms(u)
-        eq.lu.solve_stack(eq.rhs(X, inputs, dxl))
+        # rows that are a state itself plus a constant (the known form: identity row of C,
+        # nothing in Cd, numbers in D for numbers in u) are X_i + offset_i: the states are
+        # solved straight into them
+        offsets = [_number_row(D[i], u) if self.known_form else None for i in range(4)]
+        plain = tuple(o is not None for o in offsets) + (False,)
+        # (not where an offset would change the states the sensitivities need)
+        shared = all(plain[:4]) and not (jacobian and any(offsets))
+        X = Y[:4] if shared else np.empty((4,) + shape, complex)
+        gust = self._gust(u) if dxl is None else None
+        if gust is None:
+            inputs = eq.input_terms(u)
+            eq.lu.solve_stack(eq.rhs(X, inputs, dxl))
+            ay_inputs = None if inputs is None or self.ay_inputs_row is None \
+                else inputs[self.ay_inputs_row]
+        else:
+            # B's column of a gust in state j is A0's column j less A's (Q Cx e_j = (A0 -
+            # A) e_j), so X = A^{-1} A0 e_j - e_j: no input terms to form
+            eq.lu.solve_stack(eq.state_column(X, gust))
+            X[gust] -= 1.0
+            ay_inputs = C[4][gust] if self.ay_inputs_row == 0 else None
         s = ws.s
         xd = None
         if has_cd:
             xd = [s * X[j] if dxl is None else s * X[j] + dxl[j] for j in range(4)]
-        for i in range(5):
-            if self.plain[i]:
+        # the rows formed from X first, then the offsets (which may change X in place)
+        for i in sorted(range(5), key=lambda i: plain[i]):
+            if plain[i]:
                 if X is not Y[:4]:
                     Y[i] = X[i]
+                if offsets[i] != 0:
+                    Y[i] += offsets[i]
                 continue
             if i == 4 and self.ay_inputs_row is not None:
                 _output_row(C[i], Cd[i] if has_cd else None, None, X, xd, None, out=Y[i])
-                if inputs is not None:
-                    Y[i] += inputs[self.ay_inputs_row]
+                if ay_inputs is not None:
+                    Y[i] += ay_inputs
             else:
                 _output_row(C[i], Cd[i] if has_cd else None, D[i][:nu], X, xd, u, out=Y[i])
             if gains[i] != 1:
@@ -391,6 +416,26 @@ class Solver:
             row = _output_row(C[i], Cd[i] if has_cd else None, None, dXx, dxxd, None)
             dYx[..., i, :] = gains[i] * np.broadcast_to(row, (4,) + shape).transpose(1, 2, 0)
         return Yl, dY, dYx
+
+
+def _number_row(d: list, u: list) -> float | None:
+    """sum_j d_j u_j where every term is a number (0 for none), else None."""
+    total = 0.0
+    for dj, uj in zip(d, u):
+        if is_zero(dj) or is_zero(uj):
+            continue
+        if not (isinstance(dj, float) and isinstance(uj, float)):
+            return None
+        total += dj * uj
+    return total
+
+
+def _unit_column(u: list) -> int | None:
+    """The column of a unit spectrum given as numbers (one 1, the rest 0), else None."""
+    ones = [j for j, uj in enumerate(u) if not is_zero(uj)]
+    if len(ones) == 1 and isinstance(u[ones[0]], float) and u[ones[0]] == 1:
+        return ones[0]
+    return None
 
 
 def _output_row(c, cd, d, X, xd, u, out=None):
