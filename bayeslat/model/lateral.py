@@ -21,6 +21,11 @@ Structure. The model is assembled from composable pieces (:mod:`bayeslat.model.p
 3. system pieces change A, B, C, Cd, D (sensor and input delays, sensor positions);
    output pieces add signals independent of the inputs (bias, drift).
 
+The solve (:mod:`bayeslat.model.equations`) eliminates phi through its kinematic row
+(no aerodynamic term, no input: phi = (p + tan(th0) r + rhs)/(j w)), leaving a 3 x 3
+system per walker and frequency; dense A and B are formed only for the system pieces
+(whose A is then checked for that row) and for inspection (:meth:`LateralModel.matrices`).
+
 Equations (SI, rad; ay in g):
   CY = Cyb beta + Cyp p b/(2U) + Cyr r b/(2U) + Cydr dr + Cyda da   (Cl, Cn alike)
   beta' = (qS/(mU)) CY + sin(a0) p - cos(a0) r + (g cos(th0)/U) phi

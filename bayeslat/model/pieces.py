@@ -3,8 +3,10 @@
 A piece adds its term to the model's arrays and propagates exact first derivatives with
 respect to the free parameters (forward mode). Stages:
 
-- ``aero``: changes the coefficient matrices ``Cx`` (3 x 4: CY, Cl, Cn per state beta,
-  p, r, phi) and ``Cu`` (3 x 2: per input dr, da), possibly frequency dependent;
+- ``aero``: adds to the coefficient matrices ``Cx`` (3 x 4: CY, Cl, Cn per state beta,
+  p, r, phi) and ``Cu`` (3 x 2: per input dr, da), possibly frequency dependent, through
+  their parts (``ws.cx_parts``, ``ws.cu_parts``: the same at every frequency, the same
+  for every walker, or over both; :class:`~bayeslat.model.workspace.CoefficientParts`);
 - ``system``: changes A, B, C, Cd, D after the rigid-body equations (delays, sensor
   positions; see :mod:`bayeslat.model.effects`);
 - ``output``: adds a signal independent of the inputs to the predicted output spectra

@@ -68,8 +68,8 @@ class CoefficientParts:
     kernels), and ``full`` ``(3, cols, nb, nw)`` exists only once a piece asks for it
     (:meth:`full_part`: a free scale times a kernel). Most entries are then never formed
     over walkers x frequencies: :meth:`entry` gives one in its cheapest broadcastable
-    form, :meth:`block` a block of the sum; :meth:`array` the whole sum, formed once the
-    pieces are done (read-only).
+    form, :meth:`block` a block of the sum, :meth:`array` the whole sum. The pieces add
+    first; what is read (entries, the sum) is formed once, after them.
     """
 
     def __init__(self, cols: int, nb: int, nw: int):
@@ -78,6 +78,7 @@ class CoefficientParts:
         self.full: np.ndarray | None = None
         self._sum: np.ndarray | None = None
         self._nonzero: tuple[np.ndarray, np.ndarray] | None = None
+        self._entries: dict[tuple[int, int], object] = {}
 
     def full_part(self) -> np.ndarray:
         """The part over walkers x frequencies (zeros when first asked for)."""
@@ -94,7 +95,12 @@ class CoefficientParts:
     def entry(self, i: int, j: int):
         """Entry (i, j): the number 0 where no part holds it, else an array broadcasting
         to ``(nb, nw)``: ``(nb, 1)`` if it depends on the walker only, ``(nw,)`` if on the
-        frequency only."""
+        frequency only (formed once, read-only)."""
+        if (i, j) not in self._entries:
+            self._entries[i, j] = self._entry(i, j)
+        return self._entries[i, j]
+
+    def _entry(self, i: int, j: int):
         walker, grid = self._holds()
         total = 0.0
         if walker[i, j]:
@@ -103,6 +109,9 @@ class CoefficientParts:
             total = self.grid[i, j] if is_zero(total) else total + self.grid[i, j]
         if self.full is not None:
             total = self.full[i, j] if is_zero(total) else total + self.full[i, j]
+        if not is_zero(total):
+            total = total.view()
+            total.setflags(write=False)
         return total
 
     def column_is_zero(self, j: int) -> bool:
@@ -369,7 +378,8 @@ class Solver:
             # A) e_j), so X = A^{-1} A0 e_j - e_j: no input terms to form
             eq.lu.solve_stack(eq.state_column(X, gust))
             X[gust] -= 1.0
-            ay_inputs = C[4][gust] if self.ay_inputs_row == 0 else None
+            ay_inputs = None if self.ay_inputs_row is None \
+                else ws.cx_parts.entry(self.ay_inputs_row, gust)    # Cu's column is Cx's
         s = ws.s
         xd = None
         if has_cd:
