@@ -35,10 +35,9 @@ class RigidBody:
     ``Q`` (3,) the dynamic-pressure factors, ``M`` (4, 4) the inertia coupling (also as
     ``M_rows``, nested floats), ``F_kin`` the kinematics, ``A0 = s M - F_kin``
     component-major (4, 4, nw); for the coefficient form ``G = A0[:3] / Q`` (3, 4, nw);
-    ``s_inverse = 1/(j
-    omega)`` and ``reducible``: whether phi can be eliminated through the roll-angle row
-    (M's roll-angle row is the unit row, so that row of A0 is ``-F_kin`` but for s in its
-    own column, and no frequency is 0).
+    ``s_inverse = 1/(j omega)``; ``reducible``: whether phi can be eliminated through the
+    roll-angle row (M's roll-angle row is the unit row, so that row of A0 is ``-F_kin``
+    but for s in its own column, and no frequency is 0).
     """
 
     Q: np.ndarray

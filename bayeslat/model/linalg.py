@@ -2,8 +2,8 @@
 
 Matrices are stored component-major, an ``(n, n, *batch)`` array in which every entry is a
 contiguous block over the batch axes (walkers x frequencies), and viewed entries-last
-where a caller wants ``(*batch, n, n)``. The elimination works on whole rows of entries:
-one numpy call per elimination step and block, no Python loop over matrices or entries.
+where a caller wants ``(*batch, n, n)``. The elimination works on blocks of rows at once:
+a few numpy calls per elimination step, no Python loop over matrices.
 
 :class:`ReducedLU` eliminates a last unknown whose equation has known constant
 coefficients (the lateral model's roll angle: phi' = p + tan(theta0) r) before factorising
