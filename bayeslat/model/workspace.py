@@ -332,7 +332,6 @@ class Solver:
             ws.dense_outputs()      # the dense form's outputs are dense too
         self.ws = ws
         self.equations = state_equations(ws)
-        self.M = self.equations.M
         self.entries, self.tangents, self.gains = ws.output_entries()
         self.known_form = ws.C is None
         self.ay_inputs_row = None
@@ -350,7 +349,7 @@ class Solver:
         return self.ws.state_columns.get(_unit_column(u))
 
     def outputs(self, U: np.ndarray, dx: np.ndarray | None = None, jacobian: bool = False):
-        ws, eq, M = self.ws, self.equations, self.M
+        ws, eq = self.ws, self.equations
         (C, Cd, D), has_cd, gains = self.entries, self.has_cd, self.gains
         u = input_columns(U)
         nu = len(u)
@@ -387,7 +386,7 @@ class Solver:
         # the rows formed from X first, then the offsets (which may change X in place)
         for i in sorted(range(5), key=lambda i: plain[i]):
             if plain[i]:
-                if X is not Y[:4]:
+                if not shared:
                     Y[i] = X[i]
                 if offsets[i] != 0:
                     Y[i] += offsets[i]
