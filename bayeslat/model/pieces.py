@@ -3,8 +3,10 @@
 A piece adds its term to the model's arrays and propagates exact first derivatives with
 respect to the free parameters (forward mode). Stages:
 
-- ``aero``: changes the coefficient matrices ``Cx`` (3 x 4: CY, Cl, Cn per state beta,
-  p, r, phi) and ``Cu`` (3 x 2: per input dr, da), possibly frequency dependent;
+- ``aero``: adds to the coefficient matrices ``Cx`` (3 x 4: CY, Cl, Cn per state beta,
+  p, r, phi) and ``Cu`` (3 x 2: per input dr, da), possibly frequency dependent, through
+  their parts (``ws.cx_parts``, ``ws.cu_parts``: the same at every frequency, the same
+  for every walker, or over both; :class:`~bayeslat.model.workspace.CoefficientParts`);
 - ``system``: changes A, B, C, Cd, D after the rigid-body equations (delays, sensor
   positions; see :mod:`bayeslat.model.effects`);
 - ``output``: adds a signal independent of the inputs to the predicted output spectra
@@ -37,6 +39,7 @@ import numpy as np
 from bayeslat.aero.forms import UnsteadyForms, steady_value
 from bayeslat.aero.transforms import fin_buildup_factor, unsteady_terms
 from bayeslat.errors import ModelError
+from bayeslat.model.linalg import entries_first
 from bayeslat.model.memo import BoundedCache, grid_key
 from bayeslat.model.parameters import DERIVATIVE_BOUND, DERIVATIVE_SLOTS, Parameter
 from bayeslat.names import CASES, DERIVATIVE_NAMES
@@ -132,6 +135,14 @@ class LinearDerivatives(Piece):
         self._parameters = tuple(parameters)
         self.derivatives = tuple(derivatives)
         self._tangent_cache = BoundedCache()
+        # per matrix: which of the parameters, their (row, column) slots, rate or not
+        self._slots = {}
+        for matrix in ("x", "u"):
+            mine = [(i,) + DERIVATIVE_SLOTS[d][1:] for i, d in enumerate(self.derivatives)
+                    if DERIVATIVE_SLOTS[d][0] == matrix]
+            self._slots[matrix] = tuple(np.array(c, dtype=int if k < 3 else bool)
+                                        for k, c in enumerate(zip(*mine))) if mine else None
+        self._scales = BoundedCache()
 
     @classmethod
     def base(cls, values: dict[str, float], fixed: Iterable[str] = (),
@@ -154,12 +165,13 @@ class LinearDerivatives(Piece):
 
     def apply(self, ws, values, columns, model):
         rate = model.constants.b / (2 * model.constants.U)
-        for i, d in enumerate(self.derivatives):
-            matrix, row, col, is_rate = DERIVATIVE_SLOTS[d]
-            target = ws.Cx if matrix == "x" else ws.Cu
-            # complex per walker, broadcast over frequencies without a per-element cast
-            target[:, :, row, col] += ((rate if is_rate else 1.0) * values[:, i]).astype(
-                complex)[:, None]
+        # the same at every frequency: the walker part of the coefficients
+        for parts, matrix in ((ws.cx_parts, "x"), (ws.cu_parts, "u")):
+            if self._slots[matrix] is not None:
+                which, rows, cols, is_rate = self._slots[matrix]
+                scale = self._scales.get_or_compute((matrix, rate),
+                                                    lambda: np.where(is_rate, rate, 1.0))
+                parts.walker[rows, cols] += (values[:, which] * scale).T
         if ws.jacobian:
             # the tangents of linear terms are constants: one cached block per matrix
             for dtarget, matrix in ((ws.dCx, "x"), (ws.dCu, "u")):
@@ -229,28 +241,37 @@ class UnsteadyTerm(Piece):
         self._cache = BoundedCache()
 
     def increments(self, model, omega: np.ndarray):
-        """Per unit scale: (Cx beta column, Cu da column) increments, (nw, 3) or None."""
+        """Per unit scale: (Cx beta column, Cu da column) increments, component-major
+        ``(3, nw)`` (rows CY, Cl, Cn), or None."""
         def compute():
             full = unsteady_terms(self.forms, self.a_v, self.a_t, omega, case=self.case)
             own = unsteady_terms(self.forms, self.a_v, self.a_t, omega, case=self.relative_to)
             return tuple(np.asarray(f - o, dtype=complex) for f, o in zip(full, own))
 
-        P1, P2, P3 = self._cache.get_or_compute(grid_key(omega), compute)
         k = model.constants
-        if self.kind_of_term == "sidewash_lag":
-            return np.stack([k.k8 * P1, k.k10 * P1, -k.k11 * P1], axis=-1), None
-        return None, np.stack([-k.k8 * P2, -k.k10 * P2 - k.k9 * P3, k.k11 * P2], axis=-1)
+
+        def stacked():
+            P1, P2, P3 = self._cache.get_or_compute(grid_key(omega), compute)
+            if self.kind_of_term == "sidewash_lag":
+                return np.stack([k.k8 * P1, k.k10 * P1, -k.k11 * P1]), None
+            return None, np.stack([-k.k8 * P2, -k.k10 * P2 - k.k9 * P3, k.k11 * P2])
+
+        # per grid and airplane (a piece serves models at several flight conditions)
+        return self._cache.get_or_compute((grid_key(omega), k.k8, k.k9, k.k10, k.k11), stacked)
 
     def apply(self, ws, values, columns, model):
         dx, du = self.increments(model, ws.omega)
-        scale = values[:, 0][:, None, None] if self.free_scale else 1.0
         column = columns[0] if self.free_scale else -1
-        for increment, target, dtarget, col in ((dx, ws.Cx, ws.dCx, 0), (du, ws.Cu, ws.dCu, 1)):
+        for increment, parts, dtarget, col in ((dx, ws.cx_parts, ws.dCx, 0),
+                                               (du, ws.cu_parts, ws.dCu, 1)):
             if increment is None:
                 continue
-            target[:, :, :, col] += scale * increment[None] if self.free_scale else increment[None]
+            if self.free_scale:             # a scale per walker times the kernel
+                parts.full_part()[:, col] += values[:, 0][None, :, None] * increment[:, None, :]
+            else:                           # the same for every walker
+                parts.grid[:, col] += increment
             if ws.jacobian and column >= 0:
-                dtarget[:, column, :, :, col] += increment[None]
+                entries_first(dtarget)[:, col, :, column] += increment[:, None, :]
 
     def prepare_simulation(self, setup, values):
         if not self.free_scale:
@@ -319,13 +340,16 @@ class FinBuildup(Piece):
         k = model.constants
         arm = np.array([k.k8, k.k10, -k.k11])
         per_beta, per_da = self.gains(ws.omega)
-        dx, du = per_beta[:, None] * arm, per_da[:, None] * arm
-        scale = values[:, 0][:, None, None] if self.free_scale else 1.0
-        ws.Cx[:, :, :, 0] += scale * dx[None]
-        ws.Cu[:, :, :, 1] += scale * du[None]
+        # component-major: rows (CY, Cl, Cn) x frequencies
+        dx, du = arm[:, None] * per_beta, arm[:, None] * per_da
+        for parts, increment, col in ((ws.cx_parts, dx, 0), (ws.cu_parts, du, 1)):
+            if self.free_scale:             # a scale per walker times the build-up
+                parts.full_part()[:, col] += values[:, 0][None, :, None] * increment[:, None, :]
+            else:
+                parts.grid[:, col] += increment
         if ws.jacobian and self.free_scale and columns[0] >= 0:
-            ws.dCx[:, columns[0], :, :, 0] += dx[None]
-            ws.dCu[:, columns[0], :, :, 1] += du[None]
+            entries_first(ws.dCx)[:, 0, :, columns[0]] += dx[:, None, :]
+            entries_first(ws.dCu)[:, 1, :, columns[0]] += du[:, None, :]
 
     def prepare_simulation(self, setup, values):
         setup.fin_scale = float(values[0]) if self.free_scale else 1.0
