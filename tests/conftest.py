@@ -1,8 +1,21 @@
-"""Helpers shared by several test modules."""
+"""Helpers shared by several test modules.
 
-import numpy as np
+BLAS runs at one thread in the test session and in the processes it starts (unless the
+environment already sets the thread variables). The package's linear algebra is on small
+matrices, where a second OpenBLAS thread costs more in synchronisation than it gains, and
+when the cores are busy a BLAS call waits for its descheduled partner thread: a diagnosis
+loop then runs many times slower than at one thread. OpenBLAS reads the variables when it
+loads, so they are set here, before numpy is imported.
+"""
 
-from bayeslat.cli import main
+import os
+
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402  (after the thread variables)
+
+from bayeslat.cli import main  # noqa: E402
 
 
 def run_cli(capsys, *argv):

@@ -339,8 +339,18 @@ def test_task_errors_name_the_task():
 
 
 def test_blas_threads_are_restored():
+    # the session runs BLAS at one thread (conftest): start from two, so that restoring
+    # is not the same as leaving the count at one
     controls = openblas_controls()
-    before = [get() for get, _ in controls]
-    with blas_threads(1):
-        assert all(get() == 1 for get, _ in controls)
-    assert [get() for get, _ in controls] == before
+    session = [get() for get, _ in controls]
+    for _, set_ in controls:
+        set_(2)
+    try:
+        before = [get() for get, _ in controls]
+        assert before == [2] * len(controls)
+        with blas_threads(1):
+            assert all(get() == 1 for get, _ in controls)
+        assert [get() for get, _ in controls] == before
+    finally:
+        for count, (_, set_) in zip(session, controls):
+            set_(count)
