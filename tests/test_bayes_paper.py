@@ -1,5 +1,7 @@
 """Posteriors on the paper's experiment: cases I, II, III on case I data."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -57,8 +59,19 @@ def test_posterior_shifts_exclude_truth_only_without_the_unsteady_terms(runs):
             assert abs(z[name, case]) > 3, (name, case, z[name, case])
 
 
+def _every(result, k):
+    """The posterior's kept draws thinned to every ``k``-th step."""
+    return dataclasses.replace(result, chain=result.chain[::k], log_prob=result.log_prob[::k],
+                               accepted=result.accepted[::k])
+
+
 def test_loo_ranks_case_I_first(runs):
-    table = compare_models({c: to_inference_data(runs[c][1]) for c in ("I", "II", "III")})
+    # LOO on every 8th kept step: the autocorrelation times are ~55 steps, so 200 steps of
+    # 72 walkers keep ~7 draws per tau (nearly all the effective samples) and the
+    # pointwise log-likelihood, recomputed at every draw, costs 8x less. Case I's elpd
+    # lead (1225 +/- 55 over II and III) is the same to 0.5 at every 1st, 4th, 8th, 16th.
+    table = compare_models({c: to_inference_data(_every(runs[c][1], 8))
+                            for c in ("I", "II", "III")})
     assert table[0]["model"] == "I", table
 
 
@@ -73,8 +86,13 @@ def test_case_II_and_III_posteriors_are_one_model(runs):
 
 
 def test_input_form_overlap_case_I_overlaps_cases_II_III_move(runs):
+    # 450 kept steps of 72 walkers, ~8 autocorrelation times (tau ~55 steps): ~600
+    # effective draws, so this posterior's means carry ~0.04 sd of Monte Carlo error (the
+    # 1600 steps of `runs` ~0.02), while the closest comparison below, Cnb's overlaps
+    # 0.97 (I) against 0.92 (II, III), is a shift between the input forms of 0.5 against
+    # 0.8 sd (two equal Gaussians d sd apart overlap exp(-d^2/8)): 0.3 sd apart
     other = paper.posterior_cases(SETTINGS, noise=0.05, seed=3, input="3211",
-                                  steps=1200, burn=300)
+                                  steps=600, burn=150)
     ov = {c: overlaps(runs[c][1], other[c][1]) for c in ("I", "II", "III")}
     for name in ("Clr", "Cnr", "Clp", "Cnb"):
         assert ov["I"][name] > ov["II"][name] and ov["I"][name] > ov["III"][name], (name, ov)
