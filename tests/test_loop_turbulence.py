@@ -57,8 +57,11 @@ def _false_alarms(seeds):
 
 
 def test_turbulence_without_a_missing_effect_accepts_nothing():
-    alarms = _false_alarms(range(100, 120))
-    assert len(alarms) <= 2, alarms                    # CI size: at most 2 of 20
+    # CI size: at most 1 of 14 seeds. At the loop's 1 % per step that fails with
+    # probability 0.008; a loop fooled into a 20 % (30 %) false-alarm rate passes with
+    # probability 0.20 (0.05), as often as "at most 2 of 20" lets it (0.21, 0.04)
+    alarms = _false_alarms(range(100, 114))
+    assert len(alarms) <= 1, alarms
 
 
 @pytest.mark.slow
