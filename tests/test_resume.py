@@ -29,6 +29,7 @@ from bayeslat.inference.arviz_io import save_netcdf, to_inference_data
 from bayeslat.inference.checkpoint import sigint_deferred
 from bayeslat.inference.posterior import Posterior
 from bayeslat.inference.sampler import sample
+from bayeslat.cli import main
 from bayeslat.cli_parser import NOT_CONVERGED
 from bayeslat.errors import DataError, ModelError, OutputExistsError
 from bayeslat.data.frequency import FrequencyData
@@ -69,11 +70,8 @@ def _posterior(path: Path) -> xr.Dataset:
 def maneuver(tmp_path_factory):
     folder = tmp_path_factory.mktemp("resume")
     data = folder / "m.csv"
-    proc = subprocess.run([sys.executable, "-m", "bayeslat.cli", "simulate", "--aircraft",
-                           "navion", "--model", "III", "--input", "3211",
-                           "--noise-fraction", "0.05", "-o", data],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["simulate", "--aircraft", "navion", "--model", "III", "--input", "3211",
+                 "--noise-fraction", "0.05", "-o", str(data)]) == 0
     return data
 
 
