@@ -1,10 +1,16 @@
-"""Helpers shared by several test modules."""
+"""Helpers shared by several test modules.
+
+BLAS runs at one thread in the test session and in the processes it starts (unless the
+environment already sets the thread variables), as on the command line
+(:func:`bayeslat.cli.single_threaded_blas`): OpenBLAS reads the variables when it loads,
+so they are set here, before numpy is imported.
+"""
 
 from bayeslat.cli import main, single_threaded_blas
 
-single_threaded_blas()     # before numpy's first import, as the command line runs
+single_threaded_blas()
 
-import numpy as np  # noqa: E402
+import numpy as np  # noqa: E402  (after the thread variables)
 
 
 def run_cli(capsys, *argv):
