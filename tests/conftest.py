@@ -6,6 +6,12 @@ matrices, where a second OpenBLAS thread costs more in synchronisation than it g
 when the cores are busy a BLAS call waits for its descheduled partner thread: a diagnosis
 loop then runs many times slower than at one thread. OpenBLAS reads the variables when it
 loads, so they are set here, before numpy is imported.
+
+The whole default run (``python -m pytest`` with no paths, no ``-n``) goes to one pytest-xdist
+worker per CPU this process may use, at most four, when pytest-xdist is installed (the
+test extra installs it), each test file on one worker (``--dist loadfile``), so that
+module fixtures are computed once. A run of named files, ``-n 0`` or ``-p no:xdist`` runs
+in this process as before.
 """
 
 import os
@@ -14,8 +20,34 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
 import numpy as np  # noqa: E402  (after the thread variables)
+import pytest  # noqa: E402
 
 from bayeslat.cli import main  # noqa: E402
+
+#: xdist workers of the whole default run at most: each one collects the whole suite
+#: again and holds numpy, scipy, matplotlib and arviz in memory
+MAX_WORKERS = 4
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config):
+    """The whole default run on xdist workers (module docstring); before xdist's own hook,
+    which turns ``numprocesses`` into its workers. Never in a worker (xdist calls this
+    hook there too, with ``numprocesses`` reset: it would start workers of its own), nor
+    in any process a worker starts (they inherit ``PYTEST_XDIST_WORKER``)."""
+    if hasattr(config, "workerinput") or "PYTEST_XDIST_WORKER" in os.environ:
+        return
+    if not (config.pluginmanager.hasplugin("xdist")
+            and config.args_source == pytest.Config.ArgsSource.TESTPATHS
+            and config.option.numprocesses is None and config.option.dist == "no"
+            and not config.option.tx and not config.option.collectonly
+            and not config.option.usepdb):
+        return
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = min(MAX_WORKERS, cpus or 1)
+    if workers >= 2:
+        config.option.numprocesses = workers
+        config.option.dist = "loadfile"
 
 
 def run_cli(capsys, *argv):
