@@ -19,7 +19,8 @@ import numpy as np
 from bayeslat.atomic import atomic_write
 from bayeslat.data.channels import parse_assignments, to_channels
 from bayeslat.data.record import (MIN_SAMPLES, REQUIRED_COLUMNS, UNITS, FlightData, check_file,
-                                  check_structure, one_line, printable, validate)
+                                  check_structure, one_line, printable, read_bytes,
+                                  validate)
 from bayeslat.errors import DataError
 
 #: delimiters tried, in this order, before blanks; with their names for messages
@@ -65,10 +66,7 @@ def read_csv(path: str | Path, *, columns: Mapping[str, str] | str | None = None
     units = parse_assignments(units, "--units")
     path = check_file(path)
     source = str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"{source}: cannot read ({one_line(exc)})") from None
+    raw = read_bytes(path)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

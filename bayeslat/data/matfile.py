@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bayeslat.data.record import one_line
+from bayeslat.data.record import one_line, read_bytes
 from bayeslat.errors import DataError
 
 #: data types of numbers (miINT8 .. miUINT64) -> numpy's, without byte order
@@ -78,10 +78,7 @@ def read_mat(path: str | Path) -> dict[str, object]:
         (HDF5) file: one line naming the file and what was found.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({one_line(exc)})") from None
+    raw = read_bytes(path)
     try:
         return _variables(raw)
     except _ForScipy:

@@ -326,6 +326,14 @@ def printable(text: str) -> str:
     return text if text.isprintable() else repr(text)[1:-1]
 
 
+def read_bytes(path: Path) -> bytes:
+    """The file's bytes; a file that cannot be read is a DataError naming it and why."""
+    try:
+        return Path(path).read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({one_line(exc)})") from None
+
+
 def one_line(exc: BaseException) -> str:
     """An exception as ``Type: message`` on one line."""
     text = " ".join(str(exc).split())
