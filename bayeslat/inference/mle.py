@@ -1,9 +1,10 @@
 """Output-error maximum likelihood in the frequency domain with Cramer-Rao bounds.
 
 Levenberg-Marquardt on J(theta) = sum_k v_k^H S^{-1} v_k with exact sensitivities; the
-noise covariance S is re-estimated from the residuals after every accepted step and once
-more at convergence (docs/model.md section 6). Convergence: relative cost change below ``rtol``
-and every step below ``step_tol`` Cramer-Rao bounds, with S settled.
+noise covariance S is estimated from the start's residuals, Levenberg-Marquardt runs to
+convergence at it, and from then on S is re-estimated from the residuals after every
+accepted step (docs/model.md section 6). Convergence: S settled, and at that S the relative
+cost change below ``rtol`` or every step below ``step_tol`` Cramer-Rao bounds.
 
 Bounds: CRB = sqrt(diag F^{-1}), F = 2 Re sum_k J_k^H S^{-1} J_k. Optionally
 (``coloured=True``) Morelli & Klein's correction for coloured residuals: the covariance
@@ -115,15 +116,18 @@ def _cost(v: np.ndarray, Sinv: np.ndarray) -> float:
 
 def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: int = 200,
         rtol: float = 1e-10, step_tol: float = 1e-6, s_tol: float = 1e-6,
-        max_outer: int = 30, coloured: bool = False, max_lag: int = 10,
+        max_outer: int = 100, coloured: bool = False, max_lag: int = 10,
         S: np.ndarray | None = None) -> FitResult:
     """Maximum-likelihood estimate by Levenberg-Marquardt (see module docstring).
 
-    Levenberg-Marquardt iterates at a fixed noise covariance S until the relative cost
-    change is below ``rtol`` or every step is below ``step_tol`` bounds; S is then
-    re-estimated from the residuals, until it changes by less than ``s_tol`` (relative
-    Frobenius norm). ``S`` given fixes the noise covariance instead (known noise).
-    ``max_iter`` limits the Levenberg-Marquardt steps in all.
+    Levenberg-Marquardt iterates at the start's noise covariance S until the relative
+    cost change is below ``rtol`` or every step is below ``step_tol`` bounds; then S is
+    re-estimated from the residuals before every further step (up to ``max_outer``
+    updates), until it changes by less than ``s_tol`` (relative Frobenius norm) and the
+    step at it meets the same test. (Running Levenberg-Marquardt to convergence at every
+    S costs 2-3 times the steps: the alternation converges only linearly, at a rate the
+    inner accuracy does not improve.) ``S`` given fixes the noise covariance instead
+    (known noise). ``max_iter`` limits the Levenberg-Marquardt steps in all.
     """
     L = likelihood
     theta = np.array(L.theta0 if theta0 is None else theta0, dtype=float)
@@ -141,20 +145,22 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
     total = 0
     state = {"lam": 1e-3}
     # Outer loop: noise covariance; inner loop: Levenberg-Marquardt at fixed S.
-    for _outer in range(max_outer):
-        theta, v, J, steps, inner_ok = _lm_fixed_noise(
-            L, theta, v, J, S, lo, hi, max_iter - total, rtol, step_tol, state, penalty)
-        total += steps
-        if not inner_ok:
-            break
-        if not estimate_S:
-            converged = True
-            break
+    theta, v, J, total, inner_ok = _lm_fixed_noise(
+        L, theta, v, J, S, lo, hi, max_iter, rtol, step_tol, state, penalty)
+    converged = inner_ok and not estimate_S
+    for _outer in range(max_outer if estimate_S and inner_ok else 0):
         S_new = _regularised(L.noise_covariance(v), L.data.Z)
         change = float(np.linalg.norm(S_new - S) / np.linalg.norm(S))
         S = S_new
-        if change < s_tol:
+        if max_iter <= total:
+            inner_ok = False
+            break
+        theta, v, J, steps, settled = _lm_fixed_noise(
+            L, theta, v, J, S, lo, hi, 1, rtol, step_tol, state, penalty)
+        total += steps
+        if settled and change < s_tol:
             converged = True
+            S = _regularised(L.noise_covariance(v), L.data.Z)
             break
     if not converged and estimate_S and inner_ok:
         # Alternating S and theta converges only linearly when the residuals' cross-
