@@ -22,8 +22,12 @@
   2-core machine, a quoted figure, not measured by this run).
 * ``twin_otter_process_s``: the README's Twin Otter command (``bayeslat estimate
   totter_f1_017_data.mat --model III -o FIT.json``, default options, the data check
-  included) as a whole process, cold Python start to FIT.json, fastest of 7 runs;
-  baselines in the same run ``python_start_s`` (a bare ``python -c pass``) and
+  included) as a whole process, cold Python start to FIT.json, fastest of 7 runs, of a
+  copy of the package with its bytecode compiled (as ``pip install`` leaves it);
+  ``twin_otter_process_no_bytecode_s`` the same with every bayeslat module compiled in
+  the process (a checkout run with PYTHONDONTWRITEBYTECODE set), and
+  ``twin_otter_process_first_run_s`` the run that writes the caches; baselines in the
+  same run ``python_start_s`` (a bare ``python -c pass``) and
   ``import_numpy_s`` (``python -c "import numpy"``), and
   ``sidpac_fdoe_process_reference_s`` (2.87 s: SIDPAC's fdoe as a whole GNU Octave
   process on the same data, a quoted figure) with the ratio to it.
@@ -62,6 +66,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -72,6 +77,7 @@ from pathlib import Path
 import numpy as np
 
 from bayeslat.data.frequency import FrequencyData
+from bayeslat.bench_baselines import NumpySolveLikelihood, loop_loglike
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.inference.process_noise import NoiseState, ProcessNoiseLikelihood
 from bayeslat.datasets.twin_otter import data_folder
@@ -197,81 +203,6 @@ def time_calls(fn, min_time: float, min_calls: int = 3) -> tuple[Timing, object]
         wall.append(time.perf_counter() - t)
     return Timing(float(np.min(wall)), float(np.median(wall)), float(np.median(cpu)),
                   len(wall)), result
-
-
-# ----------------------------------------------------------------------------- baselines
-class NumpySolveLikelihood(Likelihood):
-    """The likelihood as it was before the entry-by-entry LU: the baseline of the figures.
-
-    Batched over walkers and frequencies with ``np.linalg.solve`` / ``np.linalg.inv``,
-    dense C, Cd, D and the einsum quadratic form; same numbers to round-off.
-    """
-
-    def residuals(self, theta):
-        theta = np.asarray(theta, dtype=float)
-        th, Dx = self._split(theta)
-        ws = self.model.matrices(th, self.data.omega)
-        U = self.data.U
-        rhs = ws.B @ U[None, :, :, None]
-        if Dx is not None:
-            rhs = rhs - self.model.M @ Dx[..., None]
-        X = np.linalg.solve(ws.A, rhs)
-        Y = (ws.C + 1j * self.data.omega[:, None, None] * ws.Cd) @ X + ws.D @ U[None, :, :, None]
-        if Dx is not None:
-            Y = Y + ws.Cd @ Dx[..., None]
-        v = self.data.Z[None] - Y[..., 0]
-        return v[0] if theta.ndim == 1 else v
-
-    def per_frequency_loglike(self, theta, S):
-        v = self.residuals(theta)
-        quad = np.real(np.einsum("...ki,ij,...kj->...k", v.conj(), np.linalg.inv(S), v))
-        return -quad - np.linalg.slogdet(math.pi * S)[1]
-
-
-def _boundary_term(likelihood: Likelihood, nuisance: np.ndarray) -> np.ndarray:
-    """Dx(omega) (m, 4) of one walker's nuisance parameters."""
-    L, m = likelihood, likelihood.data.m
-    if L.boundary == "delta":
-        return np.broadcast_to(nuisance, (m, 4)).astype(complex)
-    if L.boundary == "ends":
-        phase = np.exp(-1j * L.data.omega * L.data.duration)[:, None]
-        return nuisance[4:] * phase - nuisance[:4]
-    return np.zeros((m, 4), complex)
-
-
-def loop_loglike(likelihood: Likelihood, theta: np.ndarray, S: np.ndarray, *,
-                 grid_workspace: bool = False) -> np.ndarray:
-    """ln p of each walker by a per-walker, per-frequency ``np.linalg.solve`` loop.
-
-    For every frequency and walker the model's workspace is built for that one walker at
-    that one frequency (``grid_workspace=True``: once per walker on the whole grid) and
-    Y_k = (C + s Cd) A^{-1} (B U_k - M Dx_k) + Cd Dx_k + D U_k is formed with
-    ``np.linalg.solve``. The frequency loop is outermost so that the unsteady kernels
-    cached per grid are evaluated once per frequency, not once per walker.
-    """
-    L = likelihood
-    model, data = L.model, L.data
-    theta = np.atleast_2d(theta)
-    n_model = L.n_model
-    Sinv = np.linalg.inv(S)
-    logdet = np.linalg.slogdet(math.pi * S)[1]
-    M = model.M
-    Dx = [_boundary_term(L, th[n_model:]) for th in theta]
-    total = np.zeros(len(theta))
-    spaces = ([model.matrices(th[:n_model], data.omega) for th in theta]
-              if grid_workspace else None)
-    for k in range(data.m):
-        for w, th in enumerate(theta):
-            if grid_workspace:
-                ws, i = spaces[w], k
-            else:
-                ws, i = model.matrices(th[:n_model], data.omega[k:k + 1]), 0
-            A, B, C, Cd, D = (getattr(ws, n)[0, i] for n in ("A", "B", "C", "Cd", "D"))
-            x = np.linalg.solve(A, B @ data.U[k] - M @ Dx[w][k])
-            y = (C + 1j * data.omega[k] * Cd) @ x + Cd @ Dx[w][k] + D @ data.U[k]
-            v = data.Z[k] - y
-            total[w] += -np.real(v.conj() @ Sinv @ v) - logdet
-    return total
 
 
 # ----------------------------------------------------------------------------- figures
@@ -410,26 +341,46 @@ def _twin_otter(quick: bool) -> dict:
 
 
 def _twin_otter_process(quick: bool) -> dict:
-    """Wall time of ``bayeslat estimate`` on the Twin Otter .mat as a fresh process."""
+    """Wall time of ``bayeslat estimate`` on the Twin Otter .mat as a fresh process.
+
+    The package is copied (without bytecode) to a temporary folder and run from there:
+    first with no bytecode cache (every bayeslat module compiled in the process), then,
+    after one run has written the caches, as an installed package runs (pip compiles the
+    bytecode at install time). The installed case is the figure.
+    """
     mat = data_folder() / "totter_f1_017_data.mat"
     if not mat.is_file():
         return {"twin_otter_process_s": None,
                 "twin_otter_process_error": f"{mat} not found (set BAYESLAT_DATA)"}
     runs = 3 if quick else 7
     with tempfile.TemporaryDirectory(prefix="bayeslat-bench-") as tmp:
+        package = Path(tmp) / "site"
+        shutil.copytree(Path(__file__).parent, package / "bayeslat",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [str(package)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+        no_cache = dict(env, PYTHONDONTWRITEBYTECODE="1")
+        cached = {k: v for k, v in env.items() if k != "PYTHONDONTWRITEBYTECODE"}
         fit_json = str(Path(tmp) / "fit.json")
         estimate = [sys.executable, "-c", "import sys; from bayeslat.cli import main; "
                     "sys.exit(main(sys.argv[1:]))", "estimate", str(mat), "--model", "III",
                     "-o", fit_json, "--force"]
-        timings = {"estimate": _process_seconds(estimate, runs),
-                   "python_start": _process_seconds([sys.executable, "-c", "pass"], runs),
-                   "import_numpy": _process_seconds([sys.executable, "-c", "import numpy"],
-                                                    runs)}
-    if timings["estimate"] is None:
+        where = subprocess.run([sys.executable, "-c", "import bayeslat; print(bayeslat.__file__)"],
+                               env=no_cache, capture_output=True, text=True).stdout.strip()
+        timings = {"no_bytecode": _process_seconds(estimate, runs, no_cache)}
+        first = _process_seconds(estimate, 1, cached)          # writes the caches
+        timings.update(estimate=_process_seconds(estimate, runs, cached),
+                       python_start=_process_seconds([sys.executable, "-c", "pass"], runs),
+                       import_numpy=_process_seconds([sys.executable, "-c", "import numpy"],
+                                                     runs))
+    if None in (timings["estimate"], timings["no_bytecode"], first):
         return {"twin_otter_process_s": None,
                 "twin_otter_process_error": "bayeslat estimate failed on the Twin Otter data"}
     best = timings["estimate"]
     return {"twin_otter_process_s": best,
+            "twin_otter_process_no_bytecode_s": timings["no_bytecode"],
+            "twin_otter_process_first_run_s": first,
+            "twin_otter_process_package": where,
             "python_start_s": timings["python_start"],
             "import_numpy_s": timings["import_numpy"],
             "sidpac_fdoe_process_reference_s": SIDPAC_FDOE_PROCESS_REFERENCE_S,
@@ -438,12 +389,12 @@ def _twin_otter_process(quick: bool) -> dict:
                                           "--model III -o FIT.json"}
 
 
-def _process_seconds(cmd, runs: int) -> float | None:
+def _process_seconds(cmd, runs: int, env: dict | None = None) -> float | None:
     """Fastest wall time of ``runs`` runs of ``cmd`` (None if one fails)."""
     best = math.inf
     for _ in range(runs):
         t = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True)
+        proc = subprocess.run(cmd, capture_output=True, env=env)
         elapsed = time.perf_counter() - t
         if proc.returncode != 0:
             return None
