@@ -14,7 +14,11 @@ natural grid), ``detrend``, ``noise`` (the noise covariance form), ``process_noi
 ``units`` (as ``--columns``/``--units``). Unset, they take the command line's defaults:
 for a SIDPAC ``.mat`` file SIDPAC's Example 7.1 (band 0.2-3 Hz, 0.02 Hz steps, detrended,
 the "sidpac" noise form, no process noise), else 0.1-10 rad/s on the natural grid, not
-detrended, diagonal noise, process noise when the data show it.
+detrended, diagonal noise, process noise when the data show it. The diagnosis loop takes
+the diagonal form and process noise when the data show it for every file type
+(``prepare(..., loop=True)``): its tests compare maximised likelihoods, and SIDPAC's
+weighting is not the noise covariance that maximises the likelihood it is used in, so
+likelihood ratios of nested fits under it need not even be positive.
 
 The sampler, arviz and matplotlib are imported only when a posterior or a figure is asked
 for (function-local imports below), so ``bayeslat.estimate`` stays light.
@@ -81,9 +85,10 @@ def prepare(data: str | Path | FlightData, aircraft=None, model: str = "III", *,
             detrend: bool | None = None, noise: str | None = None,
             process_noise: str | None = None, priors: Mapping | None = None,
             columns: str | None = None, units: str | None = None,
-            default_aircraft=None, sidpac: bool | None = None) -> Setup:
+            default_aircraft=None, sidpac: bool | None = None, loop: bool = False) -> Setup:
     """Read and transform one maneuver and build its model (module docstring);
-    ``sidpac`` (default: the source is a .mat file) chooses SIDPAC's defaults."""
+    ``sidpac`` (default: the source is a .mat file) chooses SIDPAC's defaults, ``loop``
+    the diagnosis loop's noise form (diagonal unless ``noise`` is given)."""
     flight = data if isinstance(data, FlightData) else read_flight_data(
         Path(data), columns=columns, units=units)
     airplane, note = record_aircraft(flight, aircraft, default=default_aircraft)
@@ -92,7 +97,7 @@ def prepare(data: str | Path | FlightData, aircraft=None, model: str = "III", *,
     band = tuple(band) if band else (SIDPAC_BAND if sidpac else DEFAULT_BAND)
     step = step if step is not None else (SIDPAC_STEP if sidpac else None)
     detrend = sidpac if detrend is None else detrend
-    noise = noise or ("sidpac" if sidpac else "diagonal")
+    noise = noise or ("sidpac" if sidpac and not loop else "diagonal")
     process_noise = default_process_noise(process_noise, noise)
     fdata = FrequencyData.from_flight(flight, band, step=step, detrend=detrend)
     lateral = with_priors(LateralModel(airplane, model), priors)
@@ -280,14 +285,14 @@ def diagnose(data: str | Path | FlightData | Sequence[str | Path | FlightData],
         if validate is not None:
             raise ModelError("validate is offered with one maneuver; several are fitted "
                              "together and each effect found is checked on each")
-        setups = [prepare(d, aircraft, model, **options) for d in data]
+        setups = [prepare(d, aircraft, model, loop=True, **options) for d in data]
         if settings is None:
             settings = LoopSettings(noise=setups[0].noise,
                                     process_noise=setups[0].process_noise)
         result, report = diagnose_maneuvers(
             [(s.model, s.frequency_data, s.flight) for s in setups], settings)
         return Diagnosis(result, None, report)
-    setup = prepare(data, aircraft, model, **options)
+    setup = prepare(data, aircraft, model, loop=True, **options)
     second = None
     if validate is not None:
         second = prepare(validate, aircraft, model, default_aircraft=setup.model.aircraft,

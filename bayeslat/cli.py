@@ -58,9 +58,9 @@ def _read_segments(args) -> list:
     return segments
 
 
-def _segment_spectra(args, data, aircraft, path: Path):
+def _segment_spectra(args, data, aircraft, path: Path, loop: bool = False):
     """Model (with the priors of --prior), frequency data and noise form of one maneuver,
-    with the defaults of its file type (:func:`bayeslat.api.prepare`)."""
+    with the defaults of its file type, or of the diagnosis loop (:func:`bayeslat.api.prepare`)."""
     from bayeslat.api import prepare
 
     priors: dict = {}
@@ -69,7 +69,7 @@ def _segment_spectra(args, data, aircraft, path: Path):
     setup = prepare(data, aircraft, args.model, band=args.band, step=args.step,
                     detrend=args.detrend, noise=getattr(args, "noise", None),
                     process_noise=getattr(args, "process_noise", None), priors=priors,
-                    sidpac=path.suffix.lower() == ".mat")
+                    sidpac=path.suffix.lower() == ".mat", loop=loop)
     return setup.model, setup.frequency_data, setup.noise
 
 
@@ -224,7 +224,7 @@ def _cmd_diagnose(args) -> int:
     if len(segments) > 1:
         return _diagnose_maneuvers(args, segments)
     data, aircraft, path = segments[0]
-    model, fdata, noise = _segment_spectra(args, data, aircraft, path)
+    model, fdata, noise = _segment_spectra(args, data, aircraft, path, loop=True)
     validate, validate_aircraft = (_read_with_aircraft(args, args.validate, model.aircraft)
                                    if args.validate is not None else (None, None))
     checked = _check_before_fit(args, data, model.aircraft)
@@ -277,14 +277,8 @@ def _diagnose_maneuvers(args, segments) -> int:
     if args.validate is not None or args.figure is not None:
         raise BayeslatError(f"diagnose of {len(segments)} maneuvers takes no --validate or "
                             "--figure: each effect found is checked on each maneuver instead")
-    spectra = [_segment_spectra(args, *segment) for segment in segments]
-    forms = dict.fromkeys(form for _, _, form in spectra)
-    if len(forms) > 1:
-        raise BayeslatError(
-            "the maneuvers' file types give different noise forms ("
-            + ", ".join(f"{form} for {path.name}" for (_, _, form), (_, _, path)
-                        in zip(spectra, segments)) + "): give --noise to fit them with one")
-    noise = spectra[0][2]
+    spectra = [_segment_spectra(args, *segment, loop=True) for segment in segments]
+    noise = spectra[0][2]       # one form: --noise, or the loop's for every file type
     records = [record for record, _, _ in segments]
     checked = _check_before_fit(args, records, [model.aircraft for model, _, _ in spectra])
     hints = {} if checked is None else hints_from_check(checked)

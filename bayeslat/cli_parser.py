@@ -113,7 +113,7 @@ def _add_data_options(p: argparse.ArgumentParser) -> None:
                    "for .mat, off otherwise)")
     p.add_argument("--noise", choices=NOISE_FORMS, default=None,
                    help="noise covariance form (default: sidpac for .mat, reproducing "
-                   "SIDPAC's fdoe weighting; diagonal otherwise)")
+                   "SIDPAC's fdoe weighting; diagonal otherwise, and for diagnose)")
     p.add_argument("--process-noise", choices=PROCESS_NOISE_MODES, default=None,
                    help="model turbulence in the noise: auto = when the data show it "
                    "(likelihood-ratio test), on, or off (default: auto; off with --noise "

@@ -443,3 +443,30 @@ def test_twin_otter_loop_reports_before_and_after():
         assert all(0 < e < 0.2 for e in doc[key]["time_fit"]["relative_error"].values())
     assert all(doc["after"]["time_fit"]["relative_error"][o]
                <= doc["before"]["time_fit"]["relative_error"][o] for o in OUTPUT_NAMES)
+
+
+@pytest.mark.skipif(not (DATA / "totter_f1_017_data.mat").exists(), reason="Twin Otter data not found")
+def test_diagnose_of_a_mat_file_compares_maximised_likelihoods(tmp_path, capsys):
+    """Adding parameters to a fit maximised over the same noise model cannot lose
+    likelihood: every candidate of the loop on the Twin Otter's .mat (its defaults) gains
+    (delta ln L >= 0, up to the fit's tolerance). Under SIDPAC's weighting (the .mat
+    default of estimate) the same candidates lose up to hundreds (it is not the noise
+    covariance that maximises the likelihood it is used in), which is why the loop takes
+    the diagonal form with process noise for every file type."""
+    from conftest import run_cli
+
+    mat = DATA / "totter_f1_017_data.mat"
+    docs = {}
+    for name, extra in (("default", ()), ("sidpac", ("--noise", "sidpac"))):
+        out = tmp_path / f"{name}.json"
+        code, _, _ = run_cli(capsys, "diagnose", mat, "--model", "III", *extra, "-o", out)
+        assert code == 0
+        docs[name] = json.loads(out.read_text())
+    assert docs["default"]["estimation"]["noise_form"] == "diagonal"
+    assert docs["default"]["estimation"]["process_noise"] == "auto"
+    gains = [c["delta_log_likelihood"] for c in docs["default"]["candidates"]
+             if c.get("delta_log_likelihood") is not None]
+    assert gains and min(gains) >= -1e-6, min(gains)
+    assert docs["sidpac"]["estimation"]["noise_form"] == "sidpac"      # --noise honoured
+    assert min(c["delta_log_likelihood"] for c in docs["sidpac"]["candidates"]
+               if c.get("delta_log_likelihood") is not None) < -1.0
