@@ -19,17 +19,17 @@ segment's label (``s1.R_beta``, ``s1.beta_gust.level``, ``s1.beta_gust.tau_s``),
     F = sum_s P_s^T F_s P_s      (P_s maps psi onto segment s's own psi_s).
 
 It is maximised by the same Fisher scoring as one segment's
-(:class:`~bayeslat.inference.process_noise.FisherScoring`).
+(:class:`~bayeslat.inference.fisher_scoring.FisherScoring`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bayeslat.inference.fisher_scoring import FisherScoring
 from bayeslat.inference.joint import JointLikelihood
 from bayeslat.inference.priors import GaussianPenalty
-from bayeslat.inference.process_noise import (FisherScoring, JointNoiseState, NoiseState,
-                                              ProcessNoiseLikelihood)
+from bayeslat.inference.process_noise import JointNoiseState, NoiseState, ProcessNoiseLikelihood
 
 
 class JointProcessNoiseLikelihood(FisherScoring):

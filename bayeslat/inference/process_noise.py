@@ -19,7 +19,7 @@ tau -> 0, to integrated, tau large). The Whittle log-likelihood
     l = -sum_k [ ln det(pi S_k) + v_k^H S_k^{-1} v_k ]
 
 is maximised over psi = (theta, eta), eta = (ln R_i, P_c, ln tau_c), by Fisher scoring
-with exact gradients. P_c = Phi_c(omega_ref) is the spectrum level at the band's
+with exact gradients (:mod:`bayeslat.inference.fisher_scoring`). P_c = Phi_c(omega_ref) is the spectrum level at the band's
 geometric-mean frequency omega_ref, so that
 
     Phi_c(w) = P_c (1 + (omega_ref tau_c)^2) / (1 + (w tau_c)^2),
@@ -46,13 +46,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from bayeslat.errors import ModelError
+from bayeslat.inference.fisher_scoring import FisherScoring
 from bayeslat.inference.priors import GaussianPenalty
 from bayeslat.names import DISTURBANCES, OUTPUT_NAMES
 
 #: time constants of the disturbance spectra are kept in [1e-3, 1e3] s
 LOG_TAU_BOUNDS = (math.log(1e-3), math.log(1e3))
-#: largest change of ln R_i or ln tau_c in one Fisher-scoring step
-MAX_LOG_STEP = 3.0
 
 
 @dataclass(frozen=True)
@@ -113,77 +112,6 @@ class JointNoiseState:
     @property
     def channels(self) -> tuple[str, ...]:
         return self.segments[0].channels
-
-
-class FisherScoring:
-    """Fisher scoring of a process-noise likelihood on the log posterior (the Gaussian
-    priors' log density added). A subclass gives ``n`` (the parameters before the noise
-    model's), ``penalty`` (a :class:`~bayeslat.inference.priors.GaussianPenalty`),
-    ``loglike(psi)``, ``score_and_information(psi)``, ``log_indices()`` (the ln R and
-    ln tau entries of psi) and ``level_tau_pairs()`` (each spectrum level's index in psi
-    with its time constant's)."""
-
-    def fit(self, psi0: np.ndarray, lower: np.ndarray, upper: np.ndarray, *,
-            max_iter: int = 100, tol: float = 1e-8):
-        """Fisher scoring from psi0 within [lower, upper] (theta's bounds; sigma2 >= 0),
-        on the log-likelihood plus the Gaussian priors' log density (the MAP, as in
-        :func:`bayeslat.inference.mle.fit`).
-
-        Returns (psi, loglike (without the prior), information (with the prior's
-        precision), converged, iterations).
-        """
-        psi = np.clip(np.asarray(psi0, float), lower, upper)
-        ll, g, F = self._with_prior(psi)
-        converged = False
-        it = 0
-        logs = self.log_indices()
-        for it in range(1, max_iter + 1):
-            active = self._active(psi, g, F, lower, upper)
-            step = np.zeros_like(psi)
-            idx = np.flatnonzero(active)
-            step[idx] = np.linalg.lstsq(F[np.ix_(idx, idx)], g[idx], rcond=None)[0]
-            decrement = float(g[idx] @ step[idx])
-            if decrement < tol * max(1.0, abs(ll)) * 1e-3 or decrement < 1e-9:
-                converged = True
-                break
-            # the log-scale noise parameters move at most MAX_LOG_STEP per iteration
-            largest = float(np.max(np.abs(step[logs])))
-            alpha, accepted = min(1.0, MAX_LOG_STEP / largest) if largest > 0 else 1.0, False
-            for _ in range(30):
-                trial = np.clip(psi + alpha * step, lower, upper)
-                ll_new = self.loglike(trial) - self.penalty.value(trial)
-                if np.isfinite(ll_new) and ll_new >= ll - 1e-12 * abs(ll):
-                    accepted = True
-                    break
-                alpha *= 0.5
-            if not accepted:
-                converged = decrement < 1e-6
-                break
-            psi = trial
-            ll, g, F = self._with_prior(psi)
-        return psi, ll + self.penalty.value(psi), F, converged, it
-
-    def _with_prior(self, psi: np.ndarray):
-        """The log posterior (up to a constant), its gradient and information at psi."""
-        ll, g, F, _, _ = self.score_and_information(psi)
-        pen, n = self.penalty, self.n
-        g, F = g.copy(), F.copy()
-        g[:n] -= pen.gradient(psi)
-        F[:n, :n] += np.diag(pen.precision)
-        return ll - pen.value(psi), g, F
-
-    def _active(self, psi, g, F, lower, upper) -> np.ndarray:
-        """Parameters free to move: informative, and not pressed against a bound; the time
-        constant of a channel at zero intensity is frozen (it is not identified)."""
-        diag = np.diag(F)
-        active = diag > 1e-14 * max(diag.max(), 1e-300)
-        at_lower = (psi <= lower) & (g < 0)
-        at_upper = (psi >= upper) & (g > 0)
-        active &= ~(at_lower | at_upper)
-        for level, tau in self.level_tau_pairs():
-            if psi[level] <= 0:
-                active[tau] = False
-        return active
 
 
 class ProcessNoiseLikelihood(FisherScoring):
