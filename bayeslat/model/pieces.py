@@ -266,10 +266,7 @@ class UnsteadyTerm(Piece):
                                                (du, ws.cu_parts, ws.dCu, 1)):
             if increment is None:
                 continue
-            if self.free_scale:             # a scale per walker times the kernel
-                parts.full_part()[:, col] += values[:, 0][None, :, None] * increment[:, None, :]
-            else:                           # the same for every walker
-                parts.grid[:, col] += increment
+            parts.add_kernel(col, increment, values[:, 0] if self.free_scale else None)
             if ws.jacobian and column >= 0:
                 entries_first(dtarget)[:, col, :, column] += increment[:, None, :]
 
@@ -343,10 +340,7 @@ class FinBuildup(Piece):
         # component-major: rows (CY, Cl, Cn) x frequencies
         dx, du = arm[:, None] * per_beta, arm[:, None] * per_da
         for parts, increment, col in ((ws.cx_parts, dx, 0), (ws.cu_parts, du, 1)):
-            if self.free_scale:             # a scale per walker times the build-up
-                parts.full_part()[:, col] += values[:, 0][None, :, None] * increment[:, None, :]
-            else:
-                parts.grid[:, col] += increment
+            parts.add_kernel(col, increment, values[:, 0] if self.free_scale else None)
         if ws.jacobian and self.free_scale and columns[0] >= 0:
             entries_first(ws.dCx)[:, 0, :, columns[0]] += dx[:, None, :]
             entries_first(ws.dCu)[:, 1, :, columns[0]] += du[:, None, :]

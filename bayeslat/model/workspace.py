@@ -86,6 +86,14 @@ class CoefficientParts:
             self.full = np.zeros(self.walker.shape + self.grid.shape[-1:], complex)
         return self.full
 
+    def add_kernel(self, col: int, kernel: np.ndarray, scale: np.ndarray | None = None):
+        """Add ``kernel`` ``(3, nw)`` (per frequency) to column ``col``: to the grid part,
+        or, times a ``scale`` per walker ``(nb,)``, to the full part."""
+        if scale is None:
+            self.grid[:, col] += kernel
+        else:
+            self.full_part()[:, col] += scale[None, :, None] * kernel[:, None, :]
+
     def _holds(self) -> tuple[np.ndarray, np.ndarray]:
         """Which entries the walker and grid parts hold, (3, cols) each (read once)."""
         if self._nonzero is None:
