@@ -227,6 +227,9 @@ class NumpySolveLikelihood(Likelihood):
         quad = np.real(np.einsum("...ki,ij,...kj->...k", v.conj(), np.linalg.inv(S), v))
         return -quad - np.linalg.slogdet(math.pi * S)[1]
 
+    def loglike(self, theta, S):
+        return self.per_frequency_loglike(theta, S).sum(axis=-1)
+
 
 def _boundary_term(likelihood: Likelihood, nuisance: np.ndarray) -> np.ndarray:
     """Dx(omega) (m, 4) of one walker's nuisance parameters."""

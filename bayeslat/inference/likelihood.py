@@ -199,19 +199,24 @@ class Likelihood(ParameterVector):
     def per_frequency_loglike(self, theta: np.ndarray, S: np.ndarray) -> np.ndarray:
         """ln p_k = -v_k^H S^{-1} v_k - ln det(pi S): ``(m,)`` or ``(nb, m)``."""
         theta = np.asarray(theta, dtype=float)
+        out = -self._quadratic_form(theta, S, per_frequency=True) - self._weights(S)[1]
+        return out[0] if theta.ndim == 1 else out
+
+    def _quadratic_form(self, theta: np.ndarray, S: np.ndarray, per_frequency: bool):
+        """v_k^H S^{-1} v_k per walker and frequency ``(nb, m)``, or its sum over the
+        frequencies ``(nb,)``."""
         v = self._residual_components(theta)                        # (5, nb, m)
         Sinv, logdet, diagonal = self._weights(S)
         # einsum's own loops rather than matmul: no BLAS threads in the hot path
-        if diagonal is not None:
-            # real and imaginary parts side by side: sum_i S^-1_ii (re^2, im^2), then pairs
-            parts = v.view(float)
-            both = np.einsum("ibk,ibk,i->bk", parts, parts, diagonal)
-            quad = both[:, 0::2] + both[:, 1::2]
-        else:
-            quad = np.real(np.einsum("ibk,ibk->bk", v.conj(),
-                                     np.einsum("ij,jbk->ibk", Sinv, v)))
-        out = -quad - logdet
-        return out[0] if theta.ndim == 1 else out
+        if diagonal is None:
+            return np.real(np.einsum("ibk,ibk->bk" if per_frequency else "ibk,ibk->b",
+                                     v.conj(), np.einsum("ij,jbk->ibk", Sinv, v)))
+        # real and imaginary parts side by side: sum_i S^-1_ii (re^2, im^2), then pairs
+        parts = v.view(float)
+        if not per_frequency:       # sum_k |v_ik|^2 first (two-operand einsum: one pass)
+            return np.einsum("i,ib->b", diagonal, np.einsum("ibk,ibk->ib", parts, parts))
+        both = np.einsum("ibk,ibk,i->bk", parts, parts, diagonal)
+        return both[:, 0::2] + both[:, 1::2]
 
     def _weights(self, S: np.ndarray):
         """S^{-1}, ln det(pi S) and, for a diagonal S, the diagonal of S^{-1} (cached)."""
@@ -235,7 +240,9 @@ class Likelihood(ParameterVector):
         Profiling (S = its estimate at theta) gives -m [ln det(pi S_hat) + n_out].
         """
         if S is not None:
-            return self.per_frequency_loglike(theta, S).sum(axis=-1)
+            theta = np.asarray(theta, dtype=float)
+            out = -self._quadratic_form(theta, S, False) - self.data.m * self._weights(S)[1]
+            return out[0] if theta.ndim == 1 else out
         v = self.residuals(theta)
         S_hat = self.noise_covariance(v)
         sign, logdet = np.linalg.slogdet(math.pi * S_hat)
