@@ -219,14 +219,19 @@ class ProcessNoiseLikelihood(FisherScoring):
         channels = tuple(c for c, k in zip(self.channels, keep) if k)
         Y, _, _, G, _ = L.model.response_and_disturbances(
             th, d.omega, d.U, Dx, channels, duration=d.duration)
-        v = d.Z - Y                                                     # (nb, m, 5)
+        # output by output (5, nb, m), the solver's own layout: contiguous rows
+        v = d.Z.T[:, None, :] - Y.transpose(2, 0, 1)
         rinv = 1.0 / state.R
-        quad = np.einsum("bki,i->bk", v.real ** 2 + v.imag ** 2, rinv)
+        parts = v.view(float)                                           # re, im side by side
+        both = np.einsum("ibk,ibk,i->bk", parts, parts, rinv)
+        quad = both[:, 0::2] + both[:, 1::2]
         logdet = np.sum(np.log(math.pi * state.R))
         if channels:
             D = d.duration * state.phi(d.omega)[:, keep]                # (m, nc)
-            u = np.einsum("bkic,i,bki->bkc", G.conj(), rinv, v)
-            K = np.einsum("bkic,i,bkid->bkcd", G.conj(), rinv, G)
+            rows = G.transpose(3, 2, 0, 1)                              # (nc, 5, nb, m)
+            weighted = rows.conj() * rinv[None, :, None, None]          # R^-1 G, conjugated
+            u = np.einsum("cibk,ibk->bkc", weighted, v)
+            K = np.einsum("cibk,dibk->bkcd", weighted, rows)
             K[..., range(len(channels)), range(len(channels))] += 1.0 / D
             if len(channels) == 1:
                 quad = quad - np.abs(u[..., 0]) ** 2 / np.real(K[..., 0, 0])

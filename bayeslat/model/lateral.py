@@ -305,8 +305,8 @@ class LateralModel:
             if jacobian:
                 G = np.stack([p[0] for p in parts], axis=-1)
                 dG = np.stack([p[1] for p in parts], axis=-2)
-            else:
-                G = np.stack(parts, axis=-1)
+            else:                   # one channel: a view of the solver's rows, no copy
+                G = parts[0][..., None] if nd == 1 else np.stack(parts, axis=-1)
         result = (Y, dY, dYx, G, dG)
         if theta.ndim == 1:
             result = tuple(None if r is None else r[0] for r in result)
