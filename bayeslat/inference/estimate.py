@@ -216,7 +216,8 @@ def _select(L: Likelihood, white: FitResult, mode: str, candidates, alpha) -> Fi
         accepted = bool(statistic > threshold or forced)
         tests.append({"disturbance": c, "statistic": float(statistic),
                       "threshold": threshold, "accepted": accepted,
-                      "forced": bool(forced and statistic <= threshold)})
+                      "forced": bool(forced and statistic <= threshold),
+                      "converged": bool(conv), "iterations": int(it)})
         if not accepted:
             break
         theta_all, state = P.unpack(psi)
