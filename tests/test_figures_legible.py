@@ -59,8 +59,10 @@ def _draws(shift: float = 0.0, names=None, walkers: int = 16, draws: int = 100):
 def _analysis(scale: float):
     omega = np.linspace(0.1, 12.0, 60)
     res = scale * (1e-3 * np.exp(-omega / 4))[:, None] * (1 + RNG.standard_normal((60, 5)))
+    level = 2e-4 * scale * (1 + 3 / (1 + (omega / 2) ** 2))             # coloured noise
     return SimpleNamespace(omega=omega, residuals=res + 0j,
-                           noise_variance=np.full(5, (2e-4 * scale) ** 2),
+                           noise_variance=np.mean(level ** 2) * np.ones(5),
+                           noise_level=np.repeat(level[:, None], 5, axis=1),
                            bands=[SimpleNamespace(output="r", omega=(1.5, 2.5))])
 
 

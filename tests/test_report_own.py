@@ -150,3 +150,35 @@ def test_posterior_report_shows_the_prior_against_the_posterior(maneuver, capsys
     assert "-2.0000e-01" in row and "5.000e-02" in row
     # the posterior columns are the draws' own mean and sd
     assert f"{np.mean(cnr):+.4e}" in row and f"{np.std(cnr, ddof=1):.3e}" in row
+
+
+def test_loop_report_noise_level_is_the_loops_coloured_noise_model(tmp_path, capsys):
+    """With turbulence in the loop's noise model, the spectra of the loop report carry
+    sqrt(R_i + T Phi(omega) |g_i(omega)|^2), formed here from the model's own disturbance
+    transfer and LOOP.json's fitted spectrum (not the white level of the residuals)."""
+    from bayeslat.report.numbers import loop_spectra
+    from bayeslat.report.source import loop_likelihoods, read_source
+
+    data = tmp_path / "turbulent.csv"
+    assert run_cli_plain("simulate", "--aircraft", "navion", "--model", "III", "--input",
+                         "3211", "--noise-fraction", "0.02", "--seed", "2", "--duration",
+                         "30", "--turbulence", "beta_gust:0.004:160", "-o", data) == 0
+    loop = tmp_path / "loop.json"
+    code, _, _ = run_cli(capsys, "diagnose", data, *MANEUVER, "-o", loop)
+    assert code in (0, 3)
+    doc = json.loads(loop.read_text())
+    assert doc["noise_model"]["decision"] == "on"
+    source = read_source(loop)
+    for spectra, (key, L) in zip(loop_spectra(source), loop_likelihoods(source).items()):
+        fitted = doc["noise_model"][key]
+        R = np.array([fitted["measurement_noise"][o] for o in OUTPUT_NAMES])
+        gust = fitted["disturbances"]["beta_gust"]
+        omega, T = L.data.omega, L.data.duration
+        phi = gust["sigma2"] * 2 * gust["tau_s"] / (1 + (omega * gust["tau_s"]) ** 2)
+        theta = np.array([doc[key]["parameters"][n]["value"] for n in L.names])
+        th, dx = L._split(theta)
+        g = L.model.response_and_disturbances(th, omega, L.data.U, dx, ("beta_gust",),
+                                              duration=T)[3].reshape(omega.size, 5)
+        expected = np.sqrt(R + T * phi[:, None] * np.abs(g) ** 2)
+        np.testing.assert_allclose(spectra.noise_level, expected, rtol=1e-9)
+        assert spectra.noise_level[:, 0].max() > 2 * spectra.noise_level[:, 0].min()

@@ -164,12 +164,14 @@ def residual_spectra(likelihood: Likelihood, result: FitResult) -> np.ndarray:
             block = slice(5 * s, 5 * s + 5)
             theta_s = likelihood.segment_theta(result.values, s)
             S[:, block, block] = np.diag(own.R)
-            S[:seg.data.m, block, block] = _own_spectra(seg, theta_s, own)
+            S[:seg.data.m, block, block] = noise_spectra(seg, theta_s, own)
         return S
-    return _own_spectra(likelihood, result.values, state)
+    return noise_spectra(likelihood, result.values, state)
 
 
-def _own_spectra(likelihood: Likelihood, theta: np.ndarray, state: NoiseState) -> np.ndarray:
+def noise_spectra(likelihood: Likelihood, theta: np.ndarray, state: NoiseState) -> np.ndarray:
+    """S_k = R + T sum_c Phi_c g_kc g_kc^H (m, 5, 5) of one maneuver's model at ``theta``
+    with the noise model ``state``."""
     P = ProcessNoiseLikelihood(likelihood, state.channels)
     _, _, G, _ = P._spectra(theta, False)
     return P.covariance(G, state)

@@ -71,8 +71,9 @@ class Band:
 class ResidualAnalysis:
     """Residual diagnostics of one fit (see the module docstring).
 
-    ``residuals`` (m, 5) complex; ``noise_variance`` the fit's S diagonal and
-    ``robust_variance`` the median-based level (median |v|^2 / ln 2, insensitive to a
+    ``residuals`` (m, 5) complex; ``noise_variance`` the fit's S diagonal (with
+    disturbances in the noise model: its mean over the frequencies), ``noise_level``
+    (m, 5) sqrt(S_k,ii) at every frequency, and ``robust_variance`` the median-based level (median |v|^2 / ln 2, insensitive to a
     localised structure); ``rms`` the per-output residual RMS in the frequency domain
     (sqrt mean |v|^2), ``rms_band_time`` of the band-limited inverse transform;
     ``whiteness`` per output {statistic, dof, p_value, lags, rho1}; ``bands`` the localised
@@ -97,6 +98,8 @@ class ResidualAnalysis:
     correlation_factor: float
     time_spans: tuple[TimeSpan, ...]
     time_tests: int
+    #: sqrt(S_k,ii) (m, 5): the noise model's level per frequency (flat when white)
+    noise_level: np.ndarray | None = None
     #: with a coloured noise model: outputs whose residual is coherent with an input
     #: beyond chance (:func:`input_coherence_flags`)
     coherent: tuple[dict, ...] = ()
@@ -367,6 +370,7 @@ def analyse_residuals(likelihood: Likelihood, result: FitResult, *, alpha: float
     stride = independent_stride(c)
     if spectra is None:
         S = np.real(np.diag(result.noise_covariance))
+        level = np.broadcast_to(S, v.shape)
         tested = v
         standardised = v / np.sqrt(S)
     else:
@@ -392,4 +396,4 @@ def analyse_residuals(likelihood: Likelihood, result: FitResult, *, alpha: float
         rms_band_time=rms(band_time), whiteness=whiteness,
         bands=tuple(bands), coherence=coherence, alpha=alpha, band_tests=n_tests,
         correlation_factor=c, time_spans=tuple(spans), time_tests=time_tests,
-        coherent=coherent)
+        noise_level=np.sqrt(level), coherent=coherent)

@@ -13,6 +13,7 @@ import textwrap
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import LogLocator, NullFormatter
 
 from bayeslat.names import OUTPUT_NAMES, STATE_NAMES
 
@@ -33,12 +34,16 @@ def _spectra_panels(axes, result) -> None:
                     ms=3, label=f"before: {result.before.label}")
         ax.semilogy(after.omega, np.abs(after.residuals[:, i]), ".-", color="C0", lw=0.8,
                     ms=3, label=f"after: {result.after.label}")
-        ax.axhline(np.sqrt(before.noise_variance[i]), color="0.6", ls="--", lw=0.8)
-        ax.axhline(np.sqrt(after.noise_variance[i]), color="C0", ls="--", lw=0.8)
+        ax.semilogy(before.omega, before.noise_level[:, i], color="0.6", ls="--", lw=0.8)
+        ax.semilogy(after.omega, after.noise_level[:, i], color="C0", ls="--", lw=0.8)
         for band in after.bands:
             if band.output == name:
                 ax.axvspan(band.omega[0], band.omega[1], color="C3", alpha=0.15, lw=0)
         ax.set_ylabel(f"|v_{name}| ({SPECTRUM_UNITS[name]})")
+        # labels at 1 and 3 per decade only: a panel spanning little more than a decade
+        # would otherwise label its minor ticks too, close enough to collide
+        ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 3.0)))
+        ax.yaxis.set_minor_formatter(NullFormatter())
     axes[-1].set_xlabel("omega (rad/s)")
 
 

@@ -17,10 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from bayeslat.data.record import FlightData
+from bayeslat.inference.estimate import noise_spectra
 from bayeslat.inference.likelihood import Likelihood
 from bayeslat.loop.replay import fit_time_domain
 from bayeslat.model.lateral import LateralModel
 from bayeslat.names import OUTPUT_NAMES, STATE_NAMES
+from bayeslat.report.source import loop_likelihoods, noise_state_of, theta_of
 
 #: corner and trace plots show at most this many parameters unless asked for all
 LEGIBLE_PARAMETERS = 8
@@ -95,6 +97,19 @@ def output_spectra(likelihood: Likelihood, theta: np.ndarray, S: np.ndarray | No
     level = np.sqrt(np.clip(np.real(np.diagonal(S, axis1=1, axis2=2)), 0, None))
     return OutputSpectra(omega=np.asarray(data.omega, float), measured=data.Z,
                          model=data.Z - v, residual=v, noise_level=level, label=label)
+
+
+def loop_spectra(source) -> list[OutputSpectra]:
+    """The spectra of LOOP.json's before and after fits (a
+    :class:`~bayeslat.report.source.ReportSource` of one maneuver), each with the noise
+    level of its own noise model (coloured when the loop carried turbulence)."""
+    out = []
+    for key, L in loop_likelihoods(source).items():
+        theta = theta_of(L, source.doc[key]["parameters"])
+        state = noise_state_of(source.doc.get("noise_model"), key)
+        S = None if state is None else noise_spectra(L, theta, state)
+        out.append(output_spectra(L, theta, S, label=f"{key}: {source.doc[key]['model']}"))
+    return out
 
 
 def legible_subset(names, draws: np.ndarray, k: int = LEGIBLE_PARAMETERS) -> list[str]:

@@ -196,14 +196,19 @@ def fit_result(doc: dict, likelihood: Likelihood | None = None) -> FitResult:
         fixed={k: float(v["value"]) for k, v in params.items() if v.get("fixed")},
         warnings=tuple(doc.get("warnings", ())), recommended=column("bound"),
         bound_method=doc.get("bound_method", "Cramer-Rao bound"),
-        noise_model=doc.get("noise_model"), noise_state=_noise_state(doc.get("noise_model")),
+        noise_model=doc.get("noise_model"), noise_state=noise_state_of(doc.get("noise_model")),
         limits=limits)
 
 
-def _noise_state(noise_model: dict | None) -> NoiseState | None:
-    """The fitted disturbances of FIT.json's noise model (None: white noise)."""
+def noise_state_of(noise_model: dict | None, key: str | None = None) -> NoiseState | None:
+    """The fitted disturbances of a file's noise model (FIT.json's; with ``key``, LOOP.json's
+    "before" or "after" fit of one maneuver); None: white noise."""
     if not noise_model or noise_model.get("decision") != "on":
         return None
+    if key is not None:
+        noise_model = noise_model.get(key) or {}
+        if "measurement_noise" not in noise_model:
+            return None
     disturbances = noise_model.get("disturbances", {})
     R = np.array([noise_model["measurement_noise"][o] for o in OUTPUT_NAMES], float)
     channels = tuple(disturbances)

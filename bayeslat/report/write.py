@@ -36,7 +36,8 @@ from bayeslat.paper.runner import check_folder, write_folder
 from bayeslat.plots.fit import correlation_figure, output_spectra_figure, time_fit_figure
 from bayeslat.plots.posterior import corner_plot, trace_figure
 from bayeslat.report.numbers import (LEGIBLE_PARAMETERS, SUBSET_RULE, fit_time_history,
-                                     initial_state_rows, legible_subset, output_spectra)
+                                     initial_state_rows, legible_subset, loop_spectra,
+                                     output_spectra)
 from bayeslat.report.source import (ReportSource, fit_result, loop_likelihoods, read_source,
                                     theta_of, with_values)
 
@@ -256,13 +257,9 @@ def _loop_sections(src: ReportSource, _all: bool) -> list:
     sections = [("Before and after", blocks)]
     if src.likelihood is None:
         return sections + [("Data", [src.missing])]
-    fits, spectra = [], []
-    for key, L in loop_likelihoods(src).items():
-        label = f"{key}: {doc[key]['model']}"
-        fits.append(fit_time_history(L.model, src.flight, label=label))
-        theta = theta_of(L, doc[key]["parameters"])
-        spectra.append(output_spectra(L, theta, label=label))
-    return sections + [_time_section(fits), _spectra_section(spectra)]
+    fits = [fit_time_history(L.model, src.flight, label=f"{key}: {doc[key]['model']}")
+            for key, L in loop_likelihoods(src).items()]
+    return sections + [_time_section(fits), _spectra_section(loop_spectra(src))]
 
 
 # ----- rendering
