@@ -157,7 +157,7 @@ def test_loop_report_noise_level_is_the_loops_coloured_noise_model(tmp_path, cap
     sqrt(R_i + T Phi(omega) |g_i(omega)|^2), formed here from the model's own disturbance
     transfer and LOOP.json's fitted spectrum (not the white level of the residuals)."""
     from bayeslat.report.numbers import loop_spectra
-    from bayeslat.report.source import loop_likelihoods, read_source
+    from bayeslat.report.source import loop_likelihoods, noise_state_of, read_source
 
     data = tmp_path / "turbulent.csv"
     assert run_cli_plain("simulate", "--aircraft", "navion", "--model", "III", "--input",
@@ -182,3 +182,8 @@ def test_loop_report_noise_level_is_the_loops_coloured_noise_model(tmp_path, cap
         expected = np.sqrt(R + T * phi[:, None] * np.abs(g) ** 2)
         np.testing.assert_allclose(spectra.noise_level, expected, rtol=1e-9)
         assert spectra.noise_level[:, 0].max() > 2 * spectra.noise_level[:, 0].min()
+        # POSTERIOR.nc keeps the noise model as JSON text: the same state from it
+        text = json.dumps({"decision": "on", **fitted})
+        state, again = noise_state_of({"decision": "on", **fitted}), noise_state_of(text)
+        assert state.channels == again.channels == ("beta_gust",)
+        np.testing.assert_array_equal(state.R, again.R)

@@ -103,13 +103,22 @@ def loop_spectra(source) -> list[OutputSpectra]:
     """The spectra of LOOP.json's before and after fits (a
     :class:`~bayeslat.report.source.ReportSource` of one maneuver), each with the noise
     level of its own noise model (coloured when the loop carried turbulence)."""
-    out = []
-    for key, L in loop_likelihoods(source).items():
-        theta = theta_of(L, source.doc[key]["parameters"])
-        state = noise_state_of(source.doc.get("noise_model"), key)
-        S = None if state is None else noise_spectra(L, theta, state)
-        out.append(output_spectra(L, theta, S, label=f"{key}: {source.doc[key]['model']}"))
-    return out
+    doc = source.doc
+    return [spectra_of_noise_model(L, theta_of(L, doc[key]["parameters"]),
+                                   doc.get("noise_model"), key,
+                                   label=f"{key}: {doc[key]['model']}")
+            for key, L in loop_likelihoods(source).items()]
+
+
+def spectra_of_noise_model(likelihood: Likelihood, theta: np.ndarray, noise_model, key=None,
+                           label: str = "") -> OutputSpectra:
+    """:func:`output_spectra` with the noise level of a file's noise model (FIT.json's,
+    POSTERIOR.nc's, or with ``key`` LOOP.json's before/after; see
+    :func:`~bayeslat.report.source.noise_state_of`): R + T sum_c Phi_c |g_c|^2 with
+    turbulence, else the covariance of the residuals at ``theta``."""
+    state = noise_state_of(noise_model, key)
+    S = None if state is None else noise_spectra(likelihood, theta, state)
+    return output_spectra(likelihood, theta, S, label=label)
 
 
 def legible_subset(names, draws: np.ndarray, k: int = LEGIBLE_PARAMETERS) -> list[str]:

@@ -200,9 +200,13 @@ def fit_result(doc: dict, likelihood: Likelihood | None = None) -> FitResult:
         limits=limits)
 
 
-def noise_state_of(noise_model: dict | None, key: str | None = None) -> NoiseState | None:
-    """The fitted disturbances of a file's noise model (FIT.json's; with ``key``, LOOP.json's
-    "before" or "after" fit of one maneuver); None: white noise."""
+def noise_state_of(noise_model: dict | str | None, key: str | None = None
+                   ) -> NoiseState | None:
+    """The fitted disturbances of a file's noise model (FIT.json's, or POSTERIOR.nc's as
+    JSON text; with ``key``, LOOP.json's "before" or "after" fit of one maneuver); None:
+    white noise."""
+    if isinstance(noise_model, str):
+        noise_model = _json_attr(noise_model)
     if not noise_model or noise_model.get("decision") != "on":
         return None
     if key is not None:

@@ -37,7 +37,7 @@ from bayeslat.plots.fit import correlation_figure, output_spectra_figure, time_f
 from bayeslat.plots.posterior import corner_plot, trace_figure
 from bayeslat.report.numbers import (LEGIBLE_PARAMETERS, SUBSET_RULE, fit_time_history,
                                      initial_state_rows, legible_subset, loop_spectra,
-                                     output_spectra)
+                                     output_spectra, spectra_of_noise_model)
 from bayeslat.report.source import (ReportSource, fit_result, loop_likelihoods, read_source,
                                     theta_of, with_values)
 
@@ -172,7 +172,9 @@ def _posterior_sections(src: ReportSource, all_parameters: bool) -> list:
     model = with_values(L.model, mean)
     label = f"case {model.case}, posterior mean"
     sections += [_time_section([fit_time_history(model, src.flight, label=label)]),
-                 _spectra_section([output_spectra(L, theta_of(L, mean), label=label)])]
+                 _spectra_section([spectra_of_noise_model(L, theta_of(L, mean),
+                                                          attrs.get("noise_model"),
+                                                          label=label)])]
     return sections
 
 
