@@ -3,56 +3,24 @@
 Fisher scoring steps with the expected information F instead of the Hessian. Where the
 two differ (model error in measured data, a time constant on a flat ridge) it converges
 only linearly: on measured data the gain per iteration shrinks by a factor 0.8-0.9 and a
-fit can take 50-100 iterations. The iteration psi -> G(psi) = psi + alpha F^-1 g is then
-Anderson-accelerated (type II, depth :data:`ANDERSON_DEPTH`): from the last iterates and
-their images the extrapolation
-
-    psi+ = G(psi_k) - dG gamma,   gamma = argmin || f_k - dF gamma ||,   f = G(psi) - psi,
-
-(dF, dG the differences of successive f and G; f weighted by sqrt(diag F), so that every
-parameter counts in bound units). The extrapolated point is taken only when the log
-posterior does not fall there (the likelihood is the safeguard); otherwise the plain
-step is taken with its line search, and the history restarts, as it does when the set of
-free parameters changes. The fixed point, and so the estimate, is that of plain Fisher
-scoring: where F^-1 g = 0.
+fit can take 50-100 iterations. The iteration psi -> G(psi) = psi + F^-1 g is then
+Anderson-accelerated (:mod:`bayeslat.inference.anderson`; residuals weighted by
+sqrt(diag F), so that every parameter counts in bound units). The extrapolated point is
+taken only where the log posterior is at least that of the plain step from the same
+iterate (the likelihood is the safeguard: no accelerated step does worse than the plain
+one would); otherwise the plain step is taken with its line search, and the history
+restarts, as it does when the set of free parameters changes. The fixed point, and so
+the estimate, is that of plain Fisher scoring: where F^-1 g = 0.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from bayeslat.inference.anderson import ANDERSON_DEPTH, Anderson
+
 #: largest change of a log-scale parameter (ln R_i, ln tau_c) in one Fisher-scoring step
 MAX_LOG_STEP = 3.0
-#: iterates Anderson acceleration extrapolates from (beyond the current one)
-ANDERSON_DEPTH = 5
-
-
-class Anderson:
-    """Anderson acceleration of a fixed-point iteration x -> G(x) (module docstring)."""
-
-    def __init__(self, depth: int = ANDERSON_DEPTH):
-        self.depth = depth
-        self._x: list[np.ndarray] = []
-        self._g: list[np.ndarray] = []
-
-    def reset(self) -> None:
-        self._x.clear()
-        self._g.clear()
-
-    def extrapolate(self, x: np.ndarray, gx: np.ndarray, weight: np.ndarray
-                    ) -> np.ndarray | None:
-        """Record the pair (x, G(x)) and return the extrapolated next iterate (None while
-        the history holds a single pair); ``weight`` scales the residuals G(x) - x."""
-        self._x.append(np.array(x, float))
-        self._g.append(np.array(gx, float))
-        if len(self._x) > self.depth + 1:
-            del self._x[0], self._g[0]
-        if len(self._x) < 2:
-            return None
-        X, G = np.array(self._x), np.array(self._g)
-        R = (G - X) * weight
-        gamma = np.linalg.lstsq(np.diff(R, axis=0).T, R[-1], rcond=None)[0]
-        return G[-1] - np.diff(G, axis=0).T @ gamma
 
 
 class FisherScoring:
@@ -85,35 +53,44 @@ class FisherScoring:
             active = self._active(psi, g, F, lower, upper)
             step = np.zeros_like(psi)
             idx = np.flatnonzero(active)
-            step[idx] = np.linalg.lstsq(F[np.ix_(idx, idx)], g[idx], rcond=None)[0]
+            step[idx] = _scaled_solve(F[np.ix_(idx, idx)], g[idx])
             decrement = float(g[idx] @ step[idx])
             if decrement < tol * max(1.0, abs(ll)) * 1e-3 or decrement < 1e-9:
                 converged = True
                 break
-            # the log-scale noise parameters move at most MAX_LOG_STEP per iteration
+            # the log-scale noise parameters move at most MAX_LOG_STEP per iteration: each
+            # capped on its own first (a flat time constant's long step need not shrink
+            # the rest), else the whole step scaled down
             largest = float(np.max(np.abs(step[logs])))
             alpha = min(1.0, MAX_LOG_STEP / largest) if largest > 0 else 1.0
             if free is None or not np.array_equal(free, active):
                 accelerator.reset()
             free = active
-            ahead = accelerator.extrapolate(psi, np.clip(psi + alpha * step, lower, upper),
-                                            np.sqrt(np.clip(np.diag(F), 1e-300, None)))
+            capped = step.copy()
+            capped[logs] = np.clip(step[logs], -MAX_LOG_STEP, MAX_LOG_STEP)
+            plain = np.clip(psi + capped, lower, upper)
+            ll_plain = self.loglike(plain) - self.penalty.value(plain)
+            if alpha < 1 and not (np.isfinite(ll_plain) and ll_plain >= ll - 1e-12 * abs(ll)):
+                plain = np.clip(psi + alpha * step, lower, upper)
+                ll_plain = self.loglike(plain) - self.penalty.value(plain)
+            ahead = accelerator.extrapolate(psi, plain, np.sqrt(np.clip(np.diag(F), 1e-300, None)))
             if ahead is not None:
                 ahead = np.where(active, np.clip(ahead, lower, upper), psi)
                 ll_ahead = self.loglike(ahead) - self.penalty.value(ahead)
-                if np.isfinite(ll_ahead) and ll_ahead >= ll - 1e-12 * abs(ll):
+                if np.isfinite(ll_ahead) and ll_ahead >= max(ll_plain, ll) - 1e-12 * abs(ll):
                     psi = ahead
                     ll, g, F = self._with_prior(psi)
                     continue
                 accelerator.reset()
-            accepted = False
-            for _ in range(30):
+            trial, ll_new = plain, ll_plain
+            accepted = np.isfinite(ll_new) and ll_new >= ll - 1e-12 * abs(ll)
+            for _ in range(30 if not accepted else 0):
+                alpha *= 0.5
                 trial = np.clip(psi + alpha * step, lower, upper)
                 ll_new = self.loglike(trial) - self.penalty.value(trial)
                 if np.isfinite(ll_new) and ll_new >= ll - 1e-12 * abs(ll):
                     accepted = True
                     break
-                alpha *= 0.5
             if not accepted:
                 converged = decrement < 1e-6
                 break
@@ -132,9 +109,22 @@ class FisherScoring:
 
     def _active(self, psi, g, F, lower, upper) -> np.ndarray:
         """Parameters free to move: informative, and not pressed against a bound; the time
-        constant of a channel at zero intensity is frozen (it is not identified)."""
+        constant of a channel at zero intensity is frozen (it is not identified).
+
+        Informative is judged within each group of like units (the log-scale ln R and ln
+        tau, the spectrum levels, the rest: the model's parameters): a level's information is of
+        the order 1/level^2, 1e12 and more, and beside it every log-scale parameter would
+        look uninformative."""
         diag = np.diag(F)
-        active = diag > 1e-14 * max(diag.max(), 1e-300)
+        active = np.zeros(diag.size, bool)
+        logs = np.asarray(self.log_indices(), int)
+        levels = np.array([level for level, _ in self.level_tau_pairs()], int)
+        rest = np.ones(diag.size, bool)
+        rest[logs] = rest[levels] = False
+        rest = np.flatnonzero(rest)
+        for group in (rest, logs, levels):
+            if group.size:
+                active[group] = diag[group] > 1e-14 * max(diag[group].max(), 1e-300)
         at_lower = (psi <= lower) & (g < 0)
         at_upper = (psi >= upper) & (g > 0)
         active &= ~(at_lower | at_upper)
@@ -142,3 +132,14 @@ class FisherScoring:
             if psi[level] <= 0:
                 active[tau] = False
         return active
+
+
+def _scaled_solve(F: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """F^-1 g by least squares on the Jacobi-scaled system (D^-1 F D^-1) (D x) = D^-1 g,
+    D = sqrt(diag F). The rank cut-off then applies to the correlation matrix: on F itself,
+    whose diagonal spans 15 orders of magnitude (a spectrum level's information, of the
+    order 1/level^2, beside a time constant's), it dropped well-determined directions and
+    the fit stopped short of the maximum, saying converged."""
+    d = np.sqrt(np.diag(F))
+    return np.linalg.lstsq(F / np.outer(d, d), g / d, rcond=None)[0] / d
+
