@@ -115,7 +115,8 @@ def test_the_profile_polish_reaches_the_profiled_optimum(noisy):
     """From a start off the optimum, the L-BFGS-B polish of ln det S_hat(theta) moves
     toward the point the alternating fit ends at (full S) and lowers the profiled
     objective."""
-    from bayeslat.inference.mle import _profile_polish, equation_error_start, fit
+    from bayeslat.inference.iterations import profile_polish
+    from bayeslat.inference.mle import equation_error_start, fit
     from bayeslat.inference.priors import GaussianPenalty
 
     model = LateralModel("navion-sweep30", "III")
@@ -124,7 +125,7 @@ def test_the_profile_polish_reaches_the_profiled_optimum(noisy):
     lo = np.concatenate([model.parameter_set.bounds[0], np.full(L.n - L.n_model, -np.inf)])
     hi = np.concatenate([model.parameter_set.bounds[1], np.full(L.n - L.n_model, np.inf)])
     start = r.values + 0.5 * r.crb
-    theta, v, J, iterations, ok = _profile_polish(L, start, lo, hi, GaussianPenalty(L))
+    theta, v, J, iterations, ok = profile_polish(L, start, lo, hi, GaussianPenalty(L))
     assert iterations > 0       # (L-BFGS-B may stop on its line search at this tolerance)
 
     def profiled(th):

@@ -4,7 +4,7 @@ Synthetic frequency-domain data of the model itself (no simulator, no boundary t
 omega = 2 pi k/30, k = 1..60, random complex inputs, complex Gaussian output noise of
 a given fraction of each output's RMS. What happens in each case:
 
-- noise-free data: the residual covariance S would be zero; ``mle._regularised`` floors
+- noise-free data: the residual covariance S would be zero; ``iterations.regularised`` floors
   it at 1e-12 of each output's power and the fit lands on the truth to rounding;
 - one output perfectly predicted (its S near singular): the same floor keeps S
   invertible and the fit stays within a few bounds of the truth;
@@ -66,7 +66,8 @@ def _spectra(model, noise=0.05, seed=1, U=None):
 
 
 def _floor(Z):
-    """mle._regularised's floor of each output's noise variance."""
+    """iterations.regularised's floor of each output's noise variance (written out here:
+    the test checks the fit against it)."""
     return 1e-24 + 1e-12 * np.mean(np.abs(Z) ** 2, axis=0)
 
 

@@ -20,7 +20,7 @@ from bayeslat.errors import DataError, ModelError
 from bayeslat.inference.estimate import estimate
 from bayeslat.inference.joint import JointLikelihood, estimate_segments, fit_joint
 from bayeslat.inference.likelihood import Likelihood, information
-from bayeslat.inference.mle import _cost
+from bayeslat.inference.iterations import quadratic_cost
 from bayeslat.model.lateral import LateralModel
 from bayeslat.sim.simulate import simulate_flight
 
@@ -68,7 +68,7 @@ def test_loglike_and_information_are_the_segments_sums(two):
     expected = float(La.per_frequency_loglike(ta, Sa).sum() + Lb.per_frequency_loglike(tb, Sb).sum())
     # the log-likelihood the fit's side-by-side layout gives: cost and ln det of each block
     v, J = joint.residuals_and_jacobian(theta)
-    layout = -_cost(v, np.linalg.inv(S)) - sum(
+    layout = -quadratic_cost(v, np.linalg.inv(S)) - sum(
         m * np.linalg.slogdet(math.pi * Ss)[1] for m, Ss in ((La.data.m, Sa), (Lb.data.m, Sb)))
     assert layout == pytest.approx(expected, rel=1e-11)
     assert float(joint.per_frequency_loglike(theta, S).sum()) == pytest.approx(expected, rel=1e-12)

@@ -2,9 +2,11 @@
 
 Levenberg-Marquardt on J(theta) = sum_k v_k^H S^{-1} v_k with exact sensitivities; the
 noise covariance S is estimated from the start's residuals, Levenberg-Marquardt runs to
-convergence at it, and from then on S is re-estimated from the residuals after every
-accepted step (docs/model.md section 6). Convergence: S settled, and at that S the relative
-cost change below ``rtol`` or every step below ``step_tol`` Cramer-Rao bounds.
+convergence at it, and from then on S is re-estimated from the residuals before every
+Gauss-Newton step, the iterates Anderson-accelerated (docs/model.md section 6; the
+iterations are :mod:`bayeslat.inference.iterations`). Convergence: S settled, and at that
+S the relative cost change below ``rtol`` or every step below ``step_tol`` Cramer-Rao
+bounds.
 
 Bounds: CRB = sqrt(diag F^{-1}), F = 2 Re sum_k J_k^H S^{-1} J_k. Optionally
 (``coloured=True``) Morelli & Klein's correction for coloured residuals: the covariance
@@ -29,6 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bayeslat.inference.grid_bounds import grid_corrected
+from bayeslat.inference.iterations import (at_optimum, lm_fixed_noise, noise_floor,
+                                           noise_updates, profile_polish, quadratic_cost,
+                                           regularised)
 from bayeslat.inference.likelihood import Likelihood, information, score
 from bayeslat.inference.priors import GaussianPenalty, describe_priors
 from bayeslat.inference.summary import parameter_table
@@ -110,24 +115,20 @@ def _finite_or_none(x: float):
     return float(x) if np.isfinite(x) else None
 
 
-def _cost(v: np.ndarray, Sinv: np.ndarray) -> float:
-    return float(np.real(np.einsum("ki,ij,kj->", v.conj(), Sinv, v)))
-
 
 def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: int = 200,
         rtol: float = 1e-10, step_tol: float = 1e-6, s_tol: float = 1e-6,
-        max_outer: int = 100, coloured: bool = False, max_lag: int = 10,
+        max_outer: int = 200, coloured: bool = False, max_lag: int = 10,
         S: np.ndarray | None = None) -> FitResult:
     """Maximum-likelihood estimate by Levenberg-Marquardt (see module docstring).
 
     Levenberg-Marquardt iterates at the start's noise covariance S until the relative
     cost change is below ``rtol`` or every step is below ``step_tol`` bounds; then S is
     re-estimated from the residuals before every further step (up to ``max_outer``
-    updates), until it changes by less than ``s_tol`` (relative Frobenius norm) and the
-    step at it meets the same test. (Running Levenberg-Marquardt to convergence at every
-    S costs 2-3 times the steps: the alternation converges only linearly, at a rate the
-    inner accuracy does not improve.) ``S`` given fixes the noise covariance instead
-    (known noise). ``max_iter`` limits the Levenberg-Marquardt steps in all.
+    updates; :func:`~bayeslat.inference.iterations.noise_updates`), until it changes by
+    less than ``s_tol`` (relative Frobenius norm) and the step at it meets the same test.
+    ``S`` given fixes the noise covariance instead (known noise). ``max_iter`` limits
+    the steps in all. The result's S is the one of the final residuals.
     """
     L = likelihood
     theta = np.array(L.theta0 if theta0 is None else theta0, dtype=float)
@@ -139,38 +140,26 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
     penalty = GaussianPenalty(L)
     v, J = L.residuals_and_jacobian(theta)
     if estimate_S:
-        S = _regularised(L.noise_covariance(v), L.data.Z)
+        S = regularised(L.noise_covariance(v), L.data.Z)
     warnings: list[str] = []
-    converged = False
-    total = 0
     state = {"lam": 1e-3}
-    # Outer loop: noise covariance; inner loop: Levenberg-Marquardt at fixed S.
-    theta, v, J, total, inner_ok = _lm_fixed_noise(
+    theta, v, J, total, inner_ok = lm_fixed_noise(
         L, theta, v, J, S, lo, hi, max_iter, rtol, step_tol, state, penalty)
     converged = inner_ok and not estimate_S
-    for _outer in range(max_outer if estimate_S and inner_ok else 0):
-        S_new = _regularised(L.noise_covariance(v), L.data.Z)
-        change = float(np.linalg.norm(S_new - S) / np.linalg.norm(S))
-        S = S_new
-        if max_iter <= total:
-            inner_ok = False
-            break
-        theta, v, J, steps, settled = _lm_fixed_noise(
-            L, theta, v, J, S, lo, hi, 1, rtol, step_tol, state, penalty)
+    if estimate_S and inner_ok:
+        theta, v, J, S, steps, converged, inner_ok = noise_updates(
+            L, theta, v, J, S, lo, hi, max_iter - total, max_outer, rtol, step_tol, s_tol,
+            state, penalty)
         total += steps
-        if settled and change < s_tol:
-            converged = True
-            S = _regularised(L.noise_covariance(v), L.data.Z)
-            break
-    if not converged and estimate_S and inner_ok:
-        # Alternating S and theta converges only linearly when the residuals' cross-
-        # spectra follow the fit closely (model error, full S): finish on the profiled
-        # objective m ln det S(theta) itself, whose gradient the sensitivities give.
-        theta, v, J, extra, converged = _profile_polish(L, theta, lo, hi, penalty)
+    if not converged and estimate_S and inner_ok and "sidpac" not in L.noise:
+        # the maximum-likelihood forms: finish on the profiled objective m ln det S(theta)
+        # itself, whose gradient the sensitivities give
+        theta, v, J, extra, converged = profile_polish(L, theta, lo, hi, penalty)
         total += extra
-        S = _regularised(L.noise_covariance(v), L.data.Z)
-    if not converged and _at_optimum(J, v, S, step_tol, penalty.gradient(theta),
-                                     penalty.precision):
+    if estimate_S:
+        S = regularised(L.noise_covariance(v), L.data.Z)    # the final residuals' S
+    if not converged and at_optimum(J, v, S, step_tol, penalty.gradient(theta),
+                                    penalty.precision):
         # the noise-covariance loop may stall on data the model fits (almost) exactly,
         # while theta sits at the optimum: judge convergence by the optimum itself
         converged = True
@@ -179,7 +168,7 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
                         f"(limit {max_iter}; noise covariance updates {max_outer})")
     it = total
     Sinv = np.linalg.inv(S)
-    cost = _cost(v, Sinv) + penalty.value(theta)
+    cost = quadratic_cost(v, Sinv) + penalty.value(theta)
     F = information(J, Sinv) + np.diag(penalty.precision)
     cov, crb, info_warn = _bounds(F, L.names, theta, L.n_model)
     warnings += info_warn
@@ -214,98 +203,8 @@ def fit(likelihood: Likelihood, theta0: np.ndarray | None = None, *, max_iter: i
         information={"fisher": F, "curvature": F, "recommended_covariance": recommended_cov})
 
 
-def _at_optimum(J: np.ndarray, v: np.ndarray, S: np.ndarray, step_tol: float,
-                prior_gradient: np.ndarray, prior_precision: np.ndarray) -> bool:
-    """Whether theta is at a stationary point of the cost at S (prior included): the
-    Gauss-Newton step F^-1 g is below ``step_tol`` bounds in every informative parameter,
-    or the Newton decrement g^T F^-1 g (the gain in log-likelihood it promises) is below
-    1e-9."""
-    Sinv = np.linalg.inv(S)
-    F = information(J, Sinv) + np.diag(prior_precision)
-    g = score(J, Sinv, v) + prior_gradient
-    diag = np.diag(F)
-    idx = np.flatnonzero(diag > 1e-14 * max(diag.max(), 1e-300))
-    if not idx.size:
-        return True
-    Fi = F[np.ix_(idx, idx)]
-    step = np.linalg.lstsq(Fi, g[idx], rcond=None)[0]
-    bounds = np.sqrt(np.clip(np.diag(np.linalg.pinv(Fi)), 0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        small = np.all(np.abs(step) <= step_tol * np.where(bounds > 0, bounds, np.inf))
-    return bool(small or abs(float(g[idx] @ step)) < 1e-9)
 
 
-def _lm_fixed_noise(L, theta, v, J, S, lo, hi, max_steps, rtol, step_tol, state, penalty):
-    """Levenberg-Marquardt on sum_k v_k^H S^{-1} v_k (+ the prior's penalty) at fixed S.
-
-    Returns (theta, v, J, steps taken, converged). Parameters with no information
-    (zero Fisher diagonal) are not moved.
-    """
-    Sinv = np.linalg.inv(S)
-    for step_no in range(1, max(max_steps, 0) + 1):
-        cost = _cost(v, Sinv) + penalty.value(theta)
-        F = information(J, Sinv) + np.diag(penalty.precision)
-        g = score(J, Sinv, v) + penalty.gradient(theta)  # d cost / d theta
-        diag = np.diag(F).copy()
-        informative = diag > 1e-14 * max(diag.max(), 1e-300)
-        idx = np.flatnonzero(informative)
-        accepted = False
-        for _ in range(40):
-            Fd = F + state["lam"] * np.diag(np.where(informative, diag, 1.0))
-            step = np.zeros_like(theta)
-            step[idx] = -np.linalg.lstsq(Fd[np.ix_(idx, idx)], g[idx], rcond=None)[0]
-            trial = np.clip(theta + step, lo, hi)
-            v_new, J_new = L.residuals_and_jacobian(trial)
-            new_cost = _cost(v_new, Sinv) + penalty.value(trial)
-            if np.isfinite(new_cost) and new_cost <= cost:
-                accepted = True
-                break
-            state["lam"] *= 10
-        if not accepted:
-            # no descent direction left at this S: a stationary point
-            return theta, v, J, step_no, True
-        state["lam"] = max(state["lam"] / 10, 1e-12)
-        rel_change = (cost - new_cost) / max(cost, 1e-300)
-        crb_now = 1 / np.sqrt(diag[idx]) if idx.size else np.zeros(0)
-        step_in_crb = float(np.max(np.abs(trial - theta)[idx] / crb_now)) if idx.size else 0.0
-        theta, v, J = trial, v_new, J_new
-        if rel_change < rtol or step_in_crb < step_tol:
-            return theta, v, J, step_no, True
-    return theta, v, J, max(max_steps, 0), False
-
-
-def _profile_polish(L, theta, lo, hi, penalty):
-    """Minimise ln det S_hat(theta) (+ the prior's penalty / m) by L-BFGS-B with the exact
-    gradient: the profiled -ln L is m ln det S_hat + const.
-
-    d ln det S / d theta = -(2/m) Re sum_k v_k^H S^{-1} J_k (J = dY/dtheta); with
-    several segments the objective is the likelihood's ``profile_log_det``, the sum of
-    the segments' ln det S weighted by their share of the m frequencies.
-    """
-    from scipy.optimize import minimize
-
-    m = L.data.m
-
-    def objective(th):
-        v, J = L.residuals_and_jacobian(th)
-        S = _regularised(L.noise_covariance(v), L.data.Z)
-        Sinv = np.linalg.inv(S)
-        logdet = L.profile_log_det(S)
-        grad = -2 / m * np.real(np.einsum("kj,kjp->p", np.einsum("ki,ij->kj", v.conj(), Sinv), J))
-        return float(logdet) + penalty.value(th) / m, grad + penalty.gradient(th) / m
-
-    scale = np.maximum(np.abs(theta), 1e-3)
-    res = minimize(lambda x: _scaled(objective, x, scale), theta / scale, jac=True,
-                   method="L-BFGS-B", bounds=list(zip(lo / scale, hi / scale)),
-                   options={"maxiter": 500, "ftol": 1e-15, "gtol": 1e-10})
-    theta = res.x * scale
-    v, J = L.residuals_and_jacobian(theta)
-    return theta, v, J, int(res.nit), bool(res.success)
-
-
-def _scaled(objective, x, scale):
-    f, g = objective(x * scale)
-    return f, g * scale
 
 
 def _stability_warnings(model, theta) -> list[str]:
@@ -324,7 +223,7 @@ def _stability_warnings(model, theta) -> list[str]:
 
 def _noise_floor_warnings(S, Z, outputs) -> list[str]:
     """Say so when an output's noise variance sits at the regularising floor."""
-    floor = _noise_floor(Z)
+    floor = noise_floor(Z)
     at = [outputs[i] for i in range(S.shape[0]) if np.real(S[i, i]) <= 1.01 * floor[i]]
     if not at:
         return []
@@ -332,20 +231,6 @@ def _noise_floor_warnings(S, Z, outputs) -> list[str]:
             "noise-free or perfectly predicted, fitted as if noise-free; the bounds lean on it"]
 
 
-def _noise_floor(Z: np.ndarray) -> np.ndarray:
-    return 1e-24 + 1e-12 * np.mean(np.abs(Z) ** 2, axis=0)
-
-
-def _regularised(S: np.ndarray, Z: np.ndarray) -> np.ndarray:
-    """Keep S positive definite when residuals vanish (noise-free data).
-
-    A floor of 1e-12 of each output's spectral power keeps the weighting finite; the
-    fit then still converges to the exact parameters (documented edge case).
-    """
-    floor = _noise_floor(Z)
-    d = np.real(np.diag(S))
-    bump = np.maximum(floor - d, 0)
-    return S + np.diag(bump)
 
 
 #: a bound above max(|estimate|, this) flags a derivative as poorly identifiable
