@@ -365,14 +365,20 @@ def _twin_otter_process(quick: bool) -> dict:
         estimate = [sys.executable, "-c", "import sys; from bayeslat.cli import main; "
                     "sys.exit(main(sys.argv[1:]))", "estimate", str(mat), "--model", "III",
                     "-o", fit_json, "--force"]
+        # run in the temporary folder: ``python -c`` puts the working folder first on the
+        # path, and a checkout there would be imported instead of the copy
         where = subprocess.run([sys.executable, "-c", "import bayeslat; print(bayeslat.__file__)"],
-                               env=no_cache, capture_output=True, text=True).stdout.strip()
-        timings = {"no_bytecode": _process_seconds(estimate, runs, no_cache)}
-        first = _process_seconds(estimate, 1, cached)          # writes the caches
-        timings.update(estimate=_process_seconds(estimate, runs, cached),
+                               env=no_cache, capture_output=True, text=True, cwd=tmp).stdout.strip()
+        timings = {"no_bytecode": _process_seconds(estimate, runs, no_cache, tmp)}
+        first = _process_seconds(estimate, 1, cached, tmp)          # writes the caches
+        timings.update(estimate=_process_seconds(estimate, runs, cached, tmp),
                        python_start=_process_seconds([sys.executable, "-c", "pass"], runs),
                        import_numpy=_process_seconds([sys.executable, "-c", "import numpy"],
                                                      runs))
+        copied = Path(where).is_relative_to(package)
+    if not copied:
+        return {"twin_otter_process_s": None,
+                "twin_otter_process_error": f"the copy was not imported ({where})"}
     if None in (timings["estimate"], timings["no_bytecode"], first):
         return {"twin_otter_process_s": None,
                 "twin_otter_process_error": "bayeslat estimate failed on the Twin Otter data"}
@@ -389,12 +395,12 @@ def _twin_otter_process(quick: bool) -> dict:
                                           "--model III -o FIT.json"}
 
 
-def _process_seconds(cmd, runs: int, env: dict | None = None) -> float | None:
+def _process_seconds(cmd, runs: int, env: dict | None = None, cwd=None) -> float | None:
     """Fastest wall time of ``runs`` runs of ``cmd`` (None if one fails)."""
     best = math.inf
     for _ in range(runs):
         t = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, env=env)
+        proc = subprocess.run(cmd, capture_output=True, env=env, cwd=cwd)
         elapsed = time.perf_counter() - t
         if proc.returncode != 0:
             return None
