@@ -78,3 +78,26 @@ def test_f1_017_estimates_predict_f1_014():
     zero = prediction_error(_likelihood("014", "sidpac"), 0 * result.values)
     assert pred_error["mean"] < 0.35 * zero["mean"]
     assert fit_error["mean"] <= pred_error["mean"]
+
+
+@pytest.mark.parametrize("maneuver", ["017", "014"])
+@pytest.mark.parametrize("noise", ["sidpac", "full", "diagonal"])
+def test_fits_end_at_the_fixed_point_of_their_noise_form(maneuver, noise):
+    """With the default budget every form converges on both maneuvers, and where it says
+    so theta and S are each other's answer: S re-estimated from the final residuals is
+    the S returned, and the Gauss-Newton step at it is below 1e-4 of a bound in every
+    parameter. (The alternation of S and theta contracts by ~0.97 per step under SIDPAC's
+    weighting on f1_014: unaccelerated it stopped at the budget, not converged.)"""
+    from bayeslat.inference.iterations import regularised
+    from bayeslat.inference.likelihood import information, score
+
+    L = _likelihood(maneuver, noise)
+    r = fit(L, equation_error_start(L))
+    assert r.converged, r.warnings
+    v, J = L.residuals_and_jacobian(r.values)
+    S = regularised(L.noise_covariance(v), L.data.Z)
+    np.testing.assert_allclose(S, r.noise_covariance, rtol=1e-12, atol=0)
+    Sinv = np.linalg.inv(S)
+    F = information(J, Sinv)
+    step = np.linalg.solve(F, score(J, Sinv, v))
+    assert np.max(np.abs(step) * np.sqrt(np.diag(F))) < 1e-4
