@@ -29,15 +29,18 @@ class _NoPrior:
 
 class _Quadratic(FisherScoring):
     """ln L = -(psi - a)' H (psi - a) / 2 with a wrong information F = H^1/2 (I + D) H^1/2:
-    plain scoring contracts by d/(1 + d) per eigen-direction (0.9 at d = 9)."""
+    plain scoring contracts by d/(1 + d) per eigen-direction (0.9 at d = 9). H has the
+    size of the information of a record (1e6 per unit of psi), so that the fit's
+    absolute stopping rules in ln L sit where they do on data."""
 
     n, penalty = 0, _NoPrior()
 
     def __init__(self, seed):
         rng = np.random.default_rng(seed)
         Q = np.linalg.qr(rng.standard_normal((4, 4)))[0]
-        self.H = Q @ np.diag([1.0, 3.0, 10.0, 30.0]) @ Q.T
-        root = Q @ np.diag(np.sqrt([1.0, 3.0, 10.0, 30.0])) @ Q.T
+        eig = 1e6 * np.array([1.0, 3.0, 10.0, 30.0])
+        self.H = Q @ np.diag(eig) @ Q.T
+        root = Q @ np.diag(np.sqrt(eig)) @ Q.T
         self.F = root @ np.diag([0.5, 2.0, 9.0, 4.0]) @ root + self.H
         self.a = rng.standard_normal(4) * 0.3
 
@@ -61,7 +64,7 @@ def test_accelerated_scoring_reaches_the_closed_form_maximum_in_few_steps(seed):
     lower, upper = np.full(4, -np.inf), np.full(4, np.inf)
     psi, ll, _, converged, iterations = problem.fit(np.zeros(4), lower, upper)
     problem.anderson_depth = 0
-    psi0, _, _, converged0, iterations0 = problem.fit(np.zeros(4), lower, upper)
+    psi0, _, _, converged0, iterations0 = problem.fit(np.zeros(4), lower, upper, max_iter=400)
     assert converged and converged0
     np.testing.assert_allclose(psi, problem.a, atol=1e-5)
     np.testing.assert_allclose(psi0, problem.a, atol=1e-4)

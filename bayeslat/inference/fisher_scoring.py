@@ -10,7 +10,9 @@ taken only where the log posterior is at least that of the plain step from the s
 iterate (the likelihood is the safeguard: no accelerated step does worse than the plain
 one would); otherwise the plain step is taken with its line search, and the history
 restarts, as it does when the set of free parameters changes. The fixed point, and so
-the estimate, is that of plain Fisher scoring: where F^-1 g = 0.
+the estimate, is that of plain Fisher scoring: where F^-1 g = 0. Converged: the decrement
+g' F^-1 g below ``tol`` |ln L| 1e-3, or ln L stationary (gaining less than
+:data:`STALL_GAIN` over :data:`STALL_WINDOW` iterations).
 """
 
 from __future__ import annotations
@@ -21,6 +23,10 @@ from bayeslat.inference.anderson import ANDERSON_DEPTH, Anderson
 
 #: largest change of a log-scale parameter (ln R_i, ln tau_c) in one Fisher-scoring step
 MAX_LOG_STEP = 3.0
+#: a fit whose log-likelihood gained less than STALL_GAIN over its last STALL_WINDOW
+#: iterations has converged in ln L (creeping along a ridge toward a boundary, a few 1e-5
+#: per iteration, changes no test: their thresholds are several units of 2 dlnL)
+STALL_WINDOW, STALL_GAIN = 10, 1e-3
 
 
 class FisherScoring:
@@ -49,13 +55,15 @@ class FisherScoring:
         it = 0
         logs = self.log_indices()
         accelerator, free = Anderson(self.anderson_depth), None
+        history = [ll]
         for it in range(1, max_iter + 1):
             active = self._active(psi, g, F, lower, upper)
             step = np.zeros_like(psi)
             idx = np.flatnonzero(active)
             step[idx] = _scaled_solve(F[np.ix_(idx, idx)], g[idx])
             decrement = float(g[idx] @ step[idx])
-            if decrement < tol * max(1.0, abs(ll)) * 1e-3 or decrement < 1e-9:
+            stalled = len(history) > STALL_WINDOW and history[-1] - history[-1 - STALL_WINDOW] < STALL_GAIN
+            if decrement < tol * max(1.0, abs(ll)) * 1e-3 or decrement < 1e-9 or stalled:
                 converged = True
                 break
             # the log-scale noise parameters move at most MAX_LOG_STEP per iteration: each
@@ -80,6 +88,7 @@ class FisherScoring:
                 if np.isfinite(ll_ahead) and ll_ahead >= max(ll_plain, ll) - 1e-12 * abs(ll):
                     psi = ahead
                     ll, g, F = self._with_prior(psi)
+                    history.append(ll)
                     continue
                 accelerator.reset()
             trial, ll_new = plain, ll_plain
@@ -96,6 +105,7 @@ class FisherScoring:
                 break
             psi = trial
             ll, g, F = self._with_prior(psi)
+            history.append(ll)
         return psi, ll + self.penalty.value(psi), F, converged, it
 
     def _with_prior(self, psi: np.ndarray):
