@@ -35,6 +35,12 @@ def _cmd_simulate(args) -> int:
                            dt=args.dt, turbulence=args.turbulence,
                            turbulence_seed=args.turbulence_seed,
                            keep_disturbances=args.keep_disturbances)
+    if Path(args.aircraft).is_file():
+        # name the airplane file itself, relative to the data file's folder, so that
+        # estimate/sample/diagnose of the written file find it
+        where = os.path.relpath(Path(args.aircraft).resolve(),
+                                Path(args.output).resolve().parent)
+        data = replace(data, metadata={**data.metadata, "aircraft": where})
     write_flight_data(data, args.output, force=args.force)
     turbulence = (f", turbulence {data.metadata['turbulence']} seed {args.turbulence_seed}"
                   if args.turbulence else "")

@@ -358,3 +358,22 @@ def test_simulate_refuses_an_airplane_file_without_derivatives(tmp_path, capsys)
     code, _, err = run_cli(capsys, "simulate", "--aircraft", whole, "--duration", "10",
                            "-o", out)
     assert code == 0, err
+
+
+def test_a_simulated_file_names_its_airplane_file_so_estimate_finds_it(tmp_path, capsys):
+    """simulate --aircraft PATH writes the airplane file's path relative to the data
+    file's folder (not its name, which no built-in airplane has), so estimate of the
+    written file needs no --aircraft."""
+    (tmp_path / "planes").mkdir()
+    (tmp_path / "data").mkdir()
+    plane = tmp_path / "planes" / "mine.toml"
+    plane.write_text(_navion_toml().replace('name = "navion"', 'name = "my-own-plane"'))
+    data = tmp_path / "data" / "m.csv"
+    code, _, err = run_cli(capsys, "simulate", "--aircraft", plane, "--duration", "10",
+                           "--noise-fraction", "0.02", "-o", data)
+    assert code == 0, err
+    assert "# aircraft: ../planes/mine.toml" in data.read_text()
+    out = tmp_path / "fit.json"
+    code, _, err = run_cli(capsys, "estimate", data, "--model", "III", "-o", out)
+    assert code == 0, err
+    assert json.loads(out.read_text())["aircraft"] == "my-own-plane"
