@@ -111,16 +111,19 @@ def _cmd_estimate(args) -> int:
     return 0 if result.converged else NOT_CONVERGED
 
 
-def _estimation_record(args, likelihood) -> dict:
+def _estimation_record(args, likelihood, path=None, segment: int = 0) -> dict:
     """What ``bayeslat report`` needs to rebuild the fitted model on the data: the data
-    file (absolute), how it was read, the airplane, the model case and the frequency data's
-    settings (FIT.json, LOOP.json and POSTERIOR.nc keep it as ``estimation``)."""
+    file (absolute; ``path``, default the first data file), which of its segments between
+    time gaps (``segment``), how it was read, the airplane, the model case and the
+    frequency data's settings (FIT.json, LOOP.json and POSTERIOR.nc keep it as
+    ``estimation``; a LOOP.json of several maneuvers one per entry of ``segments``)."""
     aircraft = args.aircraft
     if aircraft is not None and Path(aircraft).is_file():
         aircraft = str(Path(aircraft).resolve())
     data = likelihood.data
-    path = args.data[0] if isinstance(args.data, list) else args.data
-    return {"data": str(Path(path).resolve()), "aircraft": aircraft,
+    if path is None:
+        path = args.data[0] if isinstance(args.data, list) else args.data
+    return {"data": str(Path(path).resolve()), "segment": segment, "aircraft": aircraft,
             "columns": args.columns, "units": args.units, "model": likelihood.model.case,
             "band_rad_s": [float(b) for b in data.band],
             "step_rad_s": data.settings.get("step_rad_s"), "detrend": bool(data.detrended),
@@ -276,6 +279,7 @@ def _diagnose_maneuvers(args, segments) -> int:
     """``diagnose`` of several maneuvers: the loop on their joint likelihood, each effect
     found checked on each maneuver alone (:mod:`bayeslat.loop.maneuvers`); LOOP.json is
     the loop's document with ``segments`` and the cross-maneuver ``consistency``."""
+    from bayeslat.inference.likelihood import Likelihood
     from bayeslat.loop.loop import LoopSettings, hints_from_check
     from bayeslat.loop.maneuvers import diagnose_maneuvers
     from bayeslat.loop.report import summary_line
@@ -294,8 +298,13 @@ def _diagnose_maneuvers(args, segments) -> int:
         [(model, fdata, record) for (model, fdata, _), record in zip(spectra, records)],
         settings)
     doc = result.to_json()
-    doc["segments"] = [{"label": label, "source": str(fdata.source)}
-                       for label, (_, fdata, _) in zip(report["labels"], spectra)]
+    paths = [path for _, _, path in segments]
+    doc["segments"] = [
+        {"label": label, "source": str(fdata.source),
+         "estimation": _estimation_record(args, Likelihood(model, fdata, noise=form), path,
+                                          paths[:i].count(path))}
+        for i, (label, (model, fdata, form), path) in enumerate(zip(report["labels"],
+                                                                   spectra, paths))]
     doc["consistency"] = report
     doc["data_check"] = None if checked is None else {
         "channels": checked.as_dict()["channels"], "hints": hints}

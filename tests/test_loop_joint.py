@@ -196,3 +196,38 @@ def test_diagnose_command_fits_several_maneuvers_jointly(tmp_path, capsys):
     assert code == 0, err
     html = (tmp_path / "report" / "index.html").read_text()
     assert "<td class='text'>s1 beta</td>" in html and "<td class='text'>s2 ay</td>" in html
+    # ... and each maneuver's time histories and spectra, rebuilt from its own data file:
+    # the residual in the report is Z - Y of that maneuver with its own nuisance values
+    folder = tmp_path / "report"
+    assert {p.name for p in folder.glob("*.png")} >= {
+        "time_histories_s1.png", "time_histories_s2.png", "spectra_s1_before.png",
+        "spectra_s2_after.png"}
+    from bayeslat.inference.likelihood import Likelihood
+    from bayeslat.report.numbers import loop_spectra
+    from bayeslat.report.source import read_source
+
+    source = read_source(tmp_path / "loop.json")
+    spectra = {s.label.split(":")[0]: s for s in loop_spectra(source)}
+    label, flight, likelihood = source.segments[1]
+    assert label == "s2" and str(flight.source).endswith("b.csv")
+    after = doc["after"]["parameters"]
+    model = likelihood.model.with_pieces(*spectra_effects(likelihood, doc))
+    model = model.with_parameters(**{n: after[n]["value"] for n in model.param_names})
+    theta = np.concatenate([model.theta0, [after[f"s2.{n}"]["value"]
+                                           for n in likelihood.nuisance_names]])
+    own = Likelihood(model, likelihood.data, boundary=likelihood.boundary)
+    np.testing.assert_allclose(spectra["s2 after"].residual, own.residuals(theta),
+                               rtol=1e-9, atol=1e-12)
+    assert not np.allclose(spectra["s1 after"].residual[:5], own.residuals(theta)[:5])
+    # DATA names one file; a loop of several maneuvers rebuilds each from its own
+    code, _, err = run_cli(capsys, "report", tmp_path / "loop.json", tmp_path / "a.csv",
+                           "-o", tmp_path / "report2")
+    assert code == 2 and "2 maneuvers" in err and len(err.strip().splitlines()) == 1
+
+
+def spectra_effects(likelihood, doc):
+    from bayeslat.model.effects import make_effect
+
+    base = likelihood.model
+    return [make_effect(a["effect"], base.aircraft, base_case=base.case, forms=base.forms)
+            for a in doc["added"]]

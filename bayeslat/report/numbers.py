@@ -22,7 +22,8 @@ from bayeslat.inference.likelihood import Likelihood
 from bayeslat.loop.replay import fit_time_domain
 from bayeslat.model.lateral import LateralModel
 from bayeslat.names import OUTPUT_NAMES, STATE_NAMES
-from bayeslat.report.source import loop_likelihoods, noise_state_of, theta_of
+from bayeslat.report.source import (loop_likelihoods, noise_state_of, segment_parameters,
+                                    theta_of)
 
 #: corner and trace plots show at most this many parameters unless asked for all
 LEGIBLE_PARAMETERS = 8
@@ -104,10 +105,22 @@ def loop_spectra(source) -> list[OutputSpectra]:
     :class:`~bayeslat.report.source.ReportSource` of one maneuver), each with the noise
     level of its own noise model (coloured when the loop carried turbulence)."""
     doc = source.doc
-    return [spectra_of_noise_model(L, theta_of(L, doc[key]["parameters"]),
-                                   doc.get("noise_model"), key,
-                                   label=f"{key}: {doc[key]['model']}")
-            for key, L in loop_likelihoods(source).items()]
+    if not source.segments:
+        return [spectra_of_noise_model(L, theta_of(L, doc[key]["parameters"]),
+                                       doc.get("noise_model"), key,
+                                       label=f"{key}: {doc[key]['model']}")
+                for key, L in loop_likelihoods(source).items()]
+    labels = [label for label, _, _ in source.segments]
+    noise_model = doc.get("noise_model") or {}
+    out = []
+    for label, _, likelihood in source.segments:
+        for key, L in loop_likelihoods(source, likelihood, label).items():
+            own = (noise_model.get(key) or {}).get("segments", {}).get(label)
+            state = None if own is None else {"decision": noise_model.get("decision"), **own}
+            theta = theta_of(L, segment_parameters(doc[key]["parameters"], label, labels))
+            out.append(spectra_of_noise_model(L, theta, state,
+                                              label=f"{label} {key}: {doc[key]['model']}"))
+    return out
 
 
 def spectra_of_noise_model(likelihood: Likelihood, theta: np.ndarray, noise_model, key=None,

@@ -22,7 +22,7 @@ import numpy as np
 from bayeslat.data.condition import record_aircraft
 from bayeslat.data.frequency import FrequencyData
 from bayeslat.data.io import read_flight_data
-from bayeslat.data.record import FlightData
+from bayeslat.data.record import FlightData, split_at_gaps
 from bayeslat.errors import DataError
 from bayeslat.inference.arviz_io import PosteriorDraws, load_netcdf, posterior_draws
 from bayeslat.inference.likelihood import Likelihood
@@ -52,6 +52,9 @@ class ReportSource:
     draws: PosteriorDraws | None = None
     missing: str = ""
     notes: tuple[str, ...] = field(default_factory=tuple)
+    #: a LOOP.json of several maneuvers: (label, flight, likelihood) of each, rebuilt from
+    #: the estimation record of each entry of its ``segments``
+    segments: tuple = ()
 
 
 def read_source(path: Path, data: Path | None = None, aircraft=None) -> ReportSource:
@@ -77,6 +80,8 @@ def read_source(path: Path, data: Path | None = None, aircraft=None) -> ReportSo
         else:
             raise DataError(f"{path}: neither a FIT.json (no 'free_parameters') nor a "
                             "LOOP.json (no 'before'/'after'/'verdict')")
+        if kind == "loop" and doc.get("segments"):
+            return _joint_loop_source(path, doc, data, aircraft)
         estimation = doc.get("estimation") or _legacy_estimation(doc)
     data_path = Path(data) if data is not None else _recorded_data(estimation, path)
     if data_path is None:
@@ -89,11 +94,34 @@ def read_source(path: Path, data: Path | None = None, aircraft=None) -> ReportSo
                         draws=draws)
 
 
+def _joint_loop_source(path: Path, doc: dict, data, aircraft) -> ReportSource:
+    """A LOOP.json of several maneuvers, each rebuilt from its own estimation record."""
+    if data is not None:
+        raise DataError(f"{path} is the loop of {len(doc['segments'])} maneuvers: each is "
+                        "rebuilt from the data file it records; DATA is for one maneuver")
+    segments, missing = [], []
+    for entry in doc["segments"]:
+        estimation = entry.get("estimation") or {}
+        data_path = _recorded_data(estimation, path)
+        if data_path is None:
+            missing.append(f"{entry['label']} ({estimation.get('data') or 'none recorded'})")
+            continue
+        segments.append((entry["label"], *rebuild(estimation, data_path, aircraft)))
+    if missing:
+        return ReportSource("loop", path, doc, {}, missing=(
+            f"{path.name}: no data file found for maneuver(s) {', '.join(missing)}; the time "
+            "histories and spectra need every maneuver's"))
+    return ReportSource("loop", path, doc, doc["segments"][0]["estimation"],
+                        segments=tuple(segments))
+
+
 def rebuild(estimation: dict, data_path: Path, aircraft=None) -> tuple[FlightData, Likelihood]:
     """The flight record and the base model's likelihood the ``estimation`` record
-    describes, on ``data_path`` (``aircraft`` replaces the recorded airplane)."""
+    describes, on ``data_path`` (its ``segment``-th part between time gaps; ``aircraft``
+    replaces the recorded airplane)."""
     flight = read_flight_data(data_path, columns=estimation.get("columns"),
                               units=estimation.get("units"))
+    flight = split_at_gaps(flight)[int(estimation.get("segment", 0))]
     airplane, _ = record_aircraft(flight, aircraft or estimation.get("aircraft"))
     model = LateralModel(airplane, estimation.get("model", "III"))
     fdata = FrequencyData.from_flight(flight, tuple(estimation["band_rad_s"]),
@@ -147,17 +175,33 @@ def theta_of(likelihood: Likelihood, parameters: dict) -> np.ndarray:
     return np.array([float(parameters[n]["value"]) for n in likelihood.names])
 
 
-def loop_likelihoods(source: ReportSource) -> dict[str, Likelihood]:
-    """LOOP.json's before and after models on the data: {"before", "after"}."""
-    L = source.likelihood
+def loop_likelihoods(source: ReportSource, likelihood: Likelihood | None = None,
+                     label: str | None = None) -> dict[str, Likelihood]:
+    """LOOP.json's before and after models on the data: {"before", "after"} (of a loop of
+    several maneuvers, on maneuver ``label``'s ``likelihood``)."""
+    L = source.likelihood if likelihood is None else likelihood
     base = L.model
     effects = [make_effect(a["effect"], base.aircraft, base_case=base.case, forms=base.forms)
                for a in source.doc.get("added", [])]
     out = {}
     for key, model in (("before", base), ("after", base.with_pieces(*effects))):
-        model = with_values(model, source.doc[key]["parameters"])
+        model = with_values(model, segment_parameters(
+            source.doc[key]["parameters"], label,
+            [entry["label"] for entry in source.doc.get("segments", [])]))
         out[key] = Likelihood(model, L.data, noise=L.noise, boundary=L.boundary)
     return out
+
+
+def segment_parameters(parameters: dict, label: str | None, labels=()) -> dict:
+    """The parameters of maneuver ``label`` of a joint fit whose maneuvers are ``labels``:
+    the shared ones, and its own nuisance (``s1.dx_beta``) under their one-maneuver names
+    (``dx_beta``); all of them for ``label`` None."""
+    if label is None:
+        return parameters
+    own = f"{label}."
+    others = tuple(f"{other}." for other in labels if other != label)
+    return {(name[len(own):] if name.startswith(own) else name): entry
+            for name, entry in parameters.items() if not name.startswith(others)}
 
 
 def fit_result(doc: dict, likelihood: Likelihood | None = None) -> FitResult:

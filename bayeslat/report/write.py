@@ -101,7 +101,8 @@ def _warnings(warnings) -> list:
     return [f"warning: {w}" for w in warnings]
 
 
-def _time_section(fits) -> tuple:
+def _time_section(fits, maneuver: str = "") -> tuple:
+    """The time histories of one record (``maneuver``: its label among several)."""
     caption = ("Measured outputs against the model's, simulated in the time domain for the "
                "record's inputs; the initial state and a bias per output are fitted by "
                "linear least squares (the outputs are linear in them).")
@@ -109,9 +110,10 @@ def _time_section(fits) -> tuple:
     columns = ["quantity"] + [f.label or "model" for f in fits]
     table_rows = [[r[0]] + [initial_state_rows(f)[k][1] for f in fits]
                   for k, r in enumerate(rows)]
-    return ("Time histories", [
-        _figure("time_histories", time_fit_figure(fits), caption),
-        {"key": "initial_state", "title": "Fitted initial state and output biases",
+    suffix = f"_{maneuver}" if maneuver else ""
+    return (f"Time histories{', maneuver ' + maneuver if maneuver else ''}", [
+        _figure("time_histories" + suffix, time_fit_figure(fits), caption),
+        {"key": "initial_state" + suffix, "title": "Fitted initial state and output biases",
          "columns": columns, "rows": table_rows, "text_columns": ["quantity"],
          "formats": {c: "+.4e" for c in columns[1:]},
          "note": "units: rad, rad/s and g as the outputs; the figure's variance explained "
@@ -121,7 +123,7 @@ def _time_section(fits) -> tuple:
 def _spectra_section(spectra) -> tuple:
     blocks = []
     for s in spectra:
-        key = "spectra" if len(spectra) == 1 else f"spectra_{s.label.split(':')[0]}"
+        key = "spectra" if len(spectra) == 1 else "spectra_" + s.label.split(":")[0].replace(" ", "_")
         blocks.append(_figure(key, output_spectra_figure(s, title=s.label),
                               "Finite Fourier transforms of the measured outputs (points) "
                               "and the model's on the fitted band, the residual, and the "
@@ -257,11 +259,19 @@ def _loop_sections(src: ReportSource, _all: bool) -> list:
                    "formats": {"step": ".0f", "statistic": ".2f", "p-value": ".2e",
                                "delta lnL": ".2f"}})
     sections = [("Before and after", blocks)]
-    if src.likelihood is None:
+    if src.likelihood is None and not src.segments:
         return sections + [("Data", [src.missing])]
-    fits = [fit_time_history(L.model, src.flight, label=f"{key}: {doc[key]['model']}")
-            for key, L in loop_likelihoods(src).items()]
-    return sections + [_time_section(fits), _spectra_section(loop_spectra(src))]
+    if src.segments:
+        times = [_time_section([fit_time_history(L.model, flight,
+                                                 label=f"{key}: {doc[key]['model']}")
+                                for key, L in loop_likelihoods(src, base, label).items()],
+                               label)
+                 for label, flight, base in src.segments]
+    else:
+        times = [_time_section([fit_time_history(L.model, src.flight,
+                                                 label=f"{key}: {doc[key]['model']}")
+                                for key, L in loop_likelihoods(src).items()])]
+    return sections + times + [_spectra_section(loop_spectra(src))]
 
 
 # ----- rendering
