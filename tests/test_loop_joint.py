@@ -191,6 +191,8 @@ def test_diagnose_command_fits_several_maneuvers_jointly(tmp_path, capsys):
     diagnosis = bayeslat.diagnose([tmp_path / "a.csv", tmp_path / "b.csv"])
     api = json.loads(json.dumps(diagnosis.to_json()))
     assert api["after"] == doc["after"] and api["consistency"] == doc["consistency"]
+    fig = diagnosis.plot()                  # a column of residual spectra per maneuver
+    assert len(fig.axes) == 10 and fig.axes[1].get_title() == "maneuver s2"
     # the report of a joint LOOP.json: a residual row per maneuver and output
     code, _, err = run_cli(capsys, "report", tmp_path / "loop.json", "-o", tmp_path / "report")
     assert code == 0, err

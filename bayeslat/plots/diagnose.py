@@ -26,9 +26,12 @@ def _figure(fig: Figure | None, **kwargs) -> Figure:
     return Figure(**kwargs) if fig is None else fig
 
 
-def _spectra_panels(axes, result) -> None:
-    """|residual(omega)| per output before and after, noise levels dashed, bands shaded."""
+def _spectra_panels(axes, result, part: int | None = None) -> None:
+    """|residual(omega)| per output before and after, noise levels dashed, bands shaded
+    (of a loop of several maneuvers: maneuver ``part``'s)."""
     before, after = result.analysis_before, result.analysis_after
+    if part is not None:
+        before, after = before.parts[part], after.parts[part]
     for i, (ax, name) in enumerate(zip(axes, OUTPUT_NAMES)):
         ax.semilogy(before.omega, np.abs(before.residuals[:, i]), ".-", color="0.6", lw=0.8,
                     ms=3, label=f"before: {result.before.label}")
@@ -79,13 +82,19 @@ def residual_spectra_figure(result, *, fig: Figure | None = None) -> Figure:
     unexplained structure remains after the loop.
     """
     result = getattr(result, "result", result)        # a Diagnosis of bayeslat.api
-    fig = _figure(fig, figsize=(9.5, 9.0), layout="constrained")
-    axes = fig.subplots(len(OUTPUT_NAMES), 1, sharex=True)
-    _spectra_panels(axes, result)
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
+    labels = getattr(result.analysis_after, "labels", None)   # several maneuvers
+    columns = 1 if labels is None else len(labels)
+    fig = _figure(fig, figsize=(9.5 if columns == 1 else 5.5 * columns, 9.0),
+                  layout="constrained")
+    axes = fig.subplots(len(OUTPUT_NAMES), columns, sharex="col", squeeze=False)
+    for j in range(columns):
+        _spectra_panels(axes[:, j], result, None if labels is None else j)
+        if labels is not None:
+            axes[0, j].set_title(f"maneuver {labels[j]}", fontsize="medium")
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=2,
                fontsize="small", frameon=False)
-    axes[0].set_title(f"residual spectra (dashed: noise level); verdict: {result.verdict}",
-                      fontsize="medium")
+    fig.suptitle(f"residual spectra (dashed: noise level); verdict: {result.verdict}",
+                 fontsize="medium")
     return fig
 
 
