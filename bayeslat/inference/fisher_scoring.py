@@ -56,6 +56,13 @@ class FisherScoring:
         logs = self.log_indices()
         accelerator, free = Anderson(self.anderson_depth), None
         history = [ll]
+
+        def posterior(x):                   # the log posterior at x (ln L less the penalty)
+            return self.loglike(x) - self.penalty.value(x)
+
+        def ascends(value, floor):          # no lower than ``floor``, to rounding
+            return bool(np.isfinite(value) and value >= floor - 1e-12 * abs(ll))
+
         for it in range(1, max_iter + 1):
             active = self._active(psi, g, F, lower, upper)
             step = np.zeros_like(psi)
@@ -77,27 +84,24 @@ class FisherScoring:
             capped = step.copy()
             capped[logs] = np.clip(step[logs], -MAX_LOG_STEP, MAX_LOG_STEP)
             plain = np.clip(psi + capped, lower, upper)
-            ll_plain = self.loglike(plain) - self.penalty.value(plain)
-            if alpha < 1 and not (np.isfinite(ll_plain) and ll_plain >= ll - 1e-12 * abs(ll)):
+            ll_plain = posterior(plain)
+            if alpha < 1 and not ascends(ll_plain, ll):
                 plain = np.clip(psi + alpha * step, lower, upper)
-                ll_plain = self.loglike(plain) - self.penalty.value(plain)
+                ll_plain = posterior(plain)
             ahead = accelerator.extrapolate(psi, plain, np.sqrt(np.clip(np.diag(F), 1e-300, None)))
             if ahead is not None:
                 ahead = np.where(active, np.clip(ahead, lower, upper), psi)
-                ll_ahead = self.loglike(ahead) - self.penalty.value(ahead)
-                if np.isfinite(ll_ahead) and ll_ahead >= max(ll_plain, ll) - 1e-12 * abs(ll):
+                if ascends(posterior(ahead), max(ll_plain, ll)):
                     psi = ahead
                     ll, g, F = self._with_prior(psi)
                     history.append(ll)
                     continue
                 accelerator.reset()
-            trial, ll_new = plain, ll_plain
-            accepted = np.isfinite(ll_new) and ll_new >= ll - 1e-12 * abs(ll)
+            trial, accepted = plain, ascends(ll_plain, ll)
             for _ in range(30 if not accepted else 0):
                 alpha *= 0.5
                 trial = np.clip(psi + alpha * step, lower, upper)
-                ll_new = self.loglike(trial) - self.penalty.value(trial)
-                if np.isfinite(ll_new) and ll_new >= ll - 1e-12 * abs(ll):
+                if ascends(posterior(trial), ll):
                     accepted = True
                     break
             if not accepted:

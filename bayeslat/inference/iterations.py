@@ -99,8 +99,9 @@ def lm_fixed_noise(L, theta, v, J, S, lo, hi, max_steps, rtol, step_tol, state, 
         F = information(J, Sinv) + np.diag(penalty.precision)
         g = score(J, Sinv, v) + penalty.gradient(theta)  # d cost / d theta
         diag = np.diag(F).copy()
-        informative = diag > 1e-14 * max(diag.max(), 1e-300)
-        idx = np.flatnonzero(informative)
+        idx = _informative(F)
+        informative = np.zeros(diag.size, bool)
+        informative[idx] = True
         accepted = False
         for _ in range(40):
             Fd = F + state["lam"] * np.diag(np.where(informative, diag, 1.0))

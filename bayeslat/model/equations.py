@@ -139,13 +139,7 @@ class CoefficientEquations:
     def sensitivity(self, u: list, X) -> np.ndarray:
         """``-(dCu u + dCx X)`` in rows beta, p, r and 0 for phi: (4, npar, nb, nw)."""
         ws = self.ws
-        dcx, dcu = entries_first(ws.dCx), entries_first(ws.dCu)
-        out = np.zeros((4, ws.npar, ws.nb, ws.omega.size), complex)
-        for i in range(3):
-            total = combine([dcu[i, j].swapaxes(0, 1) for j in range(len(u))], u)
-            total = total + combine([dcx[i, j].swapaxes(0, 1) for j in range(4)], X)
-            np.negative(total, out=out[i])
-        return out
+        return _tangent_rhs(ws, entries_first(ws.dCu), entries_first(ws.dCx), u, X, 3, -1.0)
 
 
 class DenseEquations:
@@ -184,9 +178,16 @@ class DenseEquations:
     def sensitivity(self, u: list, X) -> np.ndarray:
         """``dB u - dA X``: (4, npar, nb, nw)."""
         ws = self.ws
-        dA, dB = entries_first(ws.dA), entries_first(ws.dB)
-        out = np.empty((4, ws.npar, ws.nb, ws.omega.size), complex)
-        for i in range(4):
-            out[i] = (combine([dB[i, j].swapaxes(0, 1) for j in range(len(u))], u)
-                      - combine([dA[i, j].swapaxes(0, 1) for j in range(4)], X))
-        return out
+        return _tangent_rhs(ws, entries_first(ws.dB), entries_first(ws.dA), u, X, 4, 1.0)
+
+
+def _tangent_rhs(ws, d_inputs, d_states, u: list, X, rows: int, input_sign: float):
+    """``input_sign * d_inputs u - d_states X`` in the first ``rows`` rows and 0 in the
+    rest, (4, npar, nb, nw): the right-hand side of the sensitivity equations from the
+    parameter tangents (entries first) of an input and a state matrix."""
+    out = np.zeros((4, ws.npar, ws.nb, ws.omega.size), complex)
+    for i in range(rows):
+        by_inputs = combine([d_inputs[i, j].swapaxes(0, 1) for j in range(len(u))], u)
+        by_states = combine([d_states[i, j].swapaxes(0, 1) for j in range(4)], X)
+        out[i] = input_sign * by_inputs - by_states
+    return out
